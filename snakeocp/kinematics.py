@@ -1,0 +1,50 @@
+"""The constant matrices of both models and the link geometry they imply.
+
+Notation of the paper (Section IV, below Table I): ``A`` and ``D`` are
+(N-1) x N with ``A[i, i] = A[i, i+1] = 1`` and ``D[i, i] = 1, D[i, i+1] = -1``;
+``Dbar = D^T (D D^T)^{-1}`` (the paper prints it as ``\\ddot D``, reading note 2);
+``K = A^T (D D^T)^{-1} D`` as in [1].
+
+Both models use the joint coordinate ``phi_i = q_{i+1} - q_i`` (angles in the
+complex model, normal offsets in the control-oriented model), that is
+``phi = -D q``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["matrix_A", "matrix_D", "matrix_Dbar", "matrix_K", "joint_from_links"]
+
+
+def matrix_A(n_links: int) -> np.ndarray:
+    n = n_links
+    a = np.zeros((n - 1, n))
+    idx = np.arange(n - 1)
+    a[idx, idx] = 1.0
+    a[idx, idx + 1] = 1.0
+    return a
+
+
+def matrix_D(n_links: int) -> np.ndarray:
+    n = n_links
+    d = np.zeros((n - 1, n))
+    idx = np.arange(n - 1)
+    d[idx, idx] = 1.0
+    d[idx, idx + 1] = -1.0
+    return d
+
+
+def matrix_Dbar(n_links: int) -> np.ndarray:
+    d = matrix_D(n_links)
+    return d.T @ np.linalg.inv(d @ d.T)
+
+
+def matrix_K(n_links: int) -> np.ndarray:
+    a, d = matrix_A(n_links), matrix_D(n_links)
+    return a.T @ np.linalg.inv(d @ d.T) @ d
+
+
+def joint_from_links(link_values: np.ndarray) -> np.ndarray:
+    """``phi_i = q_{i+1} - q_i`` along the last axis."""
+    return np.diff(np.asarray(link_values), axis=-1)

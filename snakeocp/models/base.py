@@ -1,0 +1,185 @@
+"""The model object shared by both snake-robot models.
+
+Both models are mechanical systems written in the same form::
+
+    x = [q; v]                       state (q: configuration, v: velocities)
+    qdot = kinematics(q, v)          identity for the complex model, (40a-d) otherwise
+    M(q, p) vdot = b(q, v, p) + B(q, p) u      dynamics, linear in vdot and u
+    phi = S q,  phidot = S v,  phiddot = S vdot   joint coordinates
+
+The dynamics is written once per model as an implicit *residual*
+``r(x, vdot, u, p) = M vdot - b - B u``; every other Function (explicit ODE, mass
+matrix, the partially feedback-linearised closed loop, outputs) is derived from
+that one graph, so simulation, linearisation, collocation and calibration all see
+the same equations.
+
+Function signatures follow python-control's argument order ``(t, x, u, p)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["Model", "build_model"]
+
+OUTPUT_NAMES = ("cm_position", "cm_velocity", "heading", "forward_velocity",
+                "link_x", "link_y", "link_angles", "joint_coordinates",
+                "joint_velocities", "power")
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A snake-robot model as a set of CasADi Functions with named inputs.
+
+    Attributes:
+        name: ``"complex"`` or ``"control-oriented"``.
+        n_links: number of links N.
+        state_names, input_names, param_names: names of the entries of x, u, p.
+        n_q: size of the configuration q (x = [q; v], len(v) == n_q).
+        joint_selector: the (N-1) x n_q matrix S with phi = S q.
+        options: structural options the graph was built with.
+        residual: ``residual(x, vdot, u, p) -> r``, the implicit dynamics (IDAS).
+        ode: ``ode(t, x, u, p) -> xdot``, explicit form (CVODES, linearisation).
+        kinematics: ``kinematics(x, p) -> qdot``.
+        mass_matrix: ``mass_matrix(x, p) -> M``.
+        bias: ``bias(x, p) -> b`` (forces with u = 0).
+        input_matrix: ``input_matrix(x, p) -> B``.
+        computed_torque: ``computed_torque(x, ubar, p) -> (vdot, u)``: the actuator
+            torques (forces) ``u`` that realise the commanded joint accelerations
+            ``ubar`` (partial feedback linearisation, reading note 7).
+        outputs: ``outputs(x, u, p) -> (cm_position, cm_velocity, heading,
+            forward_velocity, link_x, link_y, link_angles, joint_coordinates,
+            joint_velocities, power)``.
+        energy: ``energy(x, p) -> E`` kinetic energy of bodies and added mass.
+        default_params: the numeric parameter vector of the preset the model was
+            built from.
+    """
+
+    name: str
+    n_links: int
+    n_q: int
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    param_names: tuple[str, ...]
+    joint_selector: np.ndarray
+    options: dict
+    residual: ca.Function
+    ode: ca.Function
+    kinematics: ca.Function
+    mass_matrix: ca.Function
+    bias: ca.Function
+    input_matrix: ca.Function
+    computed_torque: ca.Function
+    outputs: ca.Function
+    energy: ca.Function
+    default_params: np.ndarray
+    joint_unit: str = "rad"
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def n_x(self) -> int:
+        return 2 * self.n_q
+
+    @property
+    def n_u(self) -> int:
+        return self.n_links - 1
+
+    @property
+    def n_p(self) -> int:
+        return len(self.param_names)
+
+    def params_vector(self, params: Any = None) -> np.ndarray:
+        """Numeric parameter vector from None (preset), a params dataclass or an array."""
+        if params is None:
+            return np.array(self.default_params, dtype=float)
+        if hasattr(params, "vector"):
+            if getattr(params, "n_links", self.n_links) != self.n_links:
+                raise ValueError(
+                    f"params.n_links = {params.n_links} but the model was built for "
+                    f"n_links = {self.n_links}")
+            return np.asarray(params.vector(), dtype=float)
+        p = np.asarray(params, dtype=float).ravel()
+        if p.size != self.n_p:
+            raise ValueError(f"params must have {self.n_p} entries {self.param_names}, "
+                             f"got {p.size}")
+        return p
+
+    def evaluate_outputs(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> dict:
+        """Outputs along a trajectory: x (K, n_x), u (K, N-1) -> dict of (K, ...) arrays."""
+        x = np.atleast_2d(x)
+        u = np.atleast_2d(u)
+        k = x.shape[0]
+        fmap = self._cache.get(("outputs_map", k))
+        if fmap is None:
+            fmap = self.outputs.map(k)
+            self._cache[("outputs_map", k)] = fmap
+        res = fmap(x.T, u.T, np.asarray(p))
+        return {name: np.array(val).T.squeeze() if np.array(val).shape[0] == 1
+                else np.array(val).T for name, val in zip(OUTPUT_NAMES, res)}
+
+
+def build_model(*, name: str, n_links: int, q: ca.SX, v: ca.SX, p: ca.SX,
+                vdot: ca.SX, u: ca.SX, qdot: ca.SX, residual: ca.SX,
+                joint_selector: np.ndarray, state_names, param_names,
+                cm_position: ca.SX, cm_velocity: ca.SX, heading: ca.SX,
+                forward_velocity: ca.SX, link_x: ca.SX, link_y: ca.SX,
+                link_angles: ca.SX, energy: ca.SX, default_params: np.ndarray,
+                options: dict, joint_unit: str) -> Model:
+    """Derive every Function of a :class:`Model` from its implicit residual."""
+    x = ca.vertcat(q, v)
+    t = ca.SX.sym("t")
+    n_q = q.shape[0]
+    n_u = u.shape[0]
+    S = np.asarray(joint_selector, dtype=float)
+
+    mass = ca.jacobian(residual, vdot)
+    input_matrix = -ca.jacobian(residual, u)
+    bias = -ca.substitute(residual, ca.vertcat(vdot, u), ca.DM.zeros(n_q + n_u))
+
+    vdot_explicit = ca.solve(mass, bias + ca.mtimes(input_matrix, u))
+    xdot = ca.vertcat(qdot, vdot_explicit)
+
+    # Partial feedback linearisation: find (vdot, u) with S vdot = ubar.
+    ubar = ca.SX.sym("ubar", n_u)
+    kkt = ca.blockcat([[mass, -input_matrix], [ca.DM(S), ca.DM.zeros(n_u, n_u)]])
+    sol = ca.solve(kkt, ca.vertcat(bias, ubar))
+    ct_vdot, ct_u = sol[:n_q], sol[n_q:]
+
+    joint_coordinates = ca.mtimes(ca.DM(S), q)
+    joint_velocities = ca.mtimes(ca.DM(S), v)
+    power = ca.dot(u, joint_velocities)
+
+    input_names = tuple(f"u{i + 1}" for i in range(n_u))
+    model = Model(
+        name=name,
+        n_links=n_links,
+        n_q=n_q,
+        state_names=tuple(state_names),
+        input_names=input_names,
+        param_names=tuple(param_names),
+        joint_selector=S,
+        options=dict(options),
+        residual=ca.Function("residual", [x, vdot, u, p], [residual],
+                             ["x", "vdot", "u", "p"], ["r"]),
+        ode=ca.Function("ode", [t, x, u, p], [xdot], ["t", "x", "u", "p"], ["xdot"]),
+        kinematics=ca.Function("kinematics", [x, p], [qdot], ["x", "p"], ["qdot"]),
+        mass_matrix=ca.Function("mass_matrix", [x, p], [mass], ["x", "p"], ["M"]),
+        bias=ca.Function("bias", [x, p], [bias], ["x", "p"], ["b"]),
+        input_matrix=ca.Function("input_matrix", [x, p], [input_matrix],
+                                 ["x", "p"], ["B"]),
+        computed_torque=ca.Function("computed_torque", [x, ubar, p], [ct_vdot, ct_u],
+                                    ["x", "ubar", "p"], ["vdot", "u"]),
+        outputs=ca.Function("outputs", [x, u, p],
+                            [cm_position, cm_velocity, heading, forward_velocity,
+                             link_x, link_y, link_angles, joint_coordinates,
+                             joint_velocities, power],
+                            ["x", "u", "p"], list(OUTPUT_NAMES)),
+        energy=ca.Function("energy", [x, p], [energy], ["x", "p"], ["E"]),
+        default_params=np.asarray(default_params, dtype=float),
+        joint_unit=joint_unit,
+    )
+    return model

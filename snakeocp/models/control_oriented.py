@@ -1,0 +1,102 @@
+"""The control-oriented model: prismatic joints, eq. (40) of the paper.
+
+State (39): ``x = [phi (N-1), theta, p_x, p_y, v_phi (N-1), v_theta, v_t, v_n]``,
+input the transformed actuator forces ``u`` (N-1). Joint coordinates are normal
+offsets in metres, ``phi_i = n_{i+1} - n_i``; ``l`` is the full link length.
+
+Eq. (40e) and (40g) are coupled through ``vdot_t`` and ``vdot_phi`` (reading
+note 6), so the model is written as a residual linear in the accelerations and
+solved as a whole. Corrections to the printed equations, each derived from the
+force balance (21)-(32) in ``docs/control-oriented-model.md`` and tested in
+``tests/test_control_oriented.py``:
+
+* (40h): the last bracket is ``k1 c_p phi^T A Dbar v_phi + k1^2/2 phi^T A Dbar
+  vdot_phi``; the printed equation swaps ``v_phi`` and ``vdot_phi``.
+* (25): the tangential drag uses the normal link velocity ``v_n e - Dbar phidot``
+  (the printed ``v_t e`` contradicts (23) and (33)).
+* ``\\ddot D`` is ``Dbar`` (reading note 2).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..kinematics import matrix_A, matrix_D, matrix_Dbar
+from ..params import ControlOrientedParams
+from .base import Model, build_model
+
+__all__ = ["control_oriented_model"]
+
+
+def control_oriented_model(params: ControlOrientedParams | None = None) -> Model:
+    """Build eq. (40) for ``params.n_links`` links; all coefficients are symbolic in ``p``."""
+    params = params or ControlOrientedParams.paper()
+    n = params.n_links
+    A, D, Dbar = (ca.DM(M) for M in (matrix_A(n), matrix_D(n), matrix_Dbar(n)))
+    ebar = ca.DM.ones(n - 1)
+
+    p = ca.SX.sym("p", len(ControlOrientedParams.SYMBOLS))
+    m, l, c_t, c_n, mu_n, lam1, lam2, lam3 = ca.vertsplit(p)
+
+    phi = ca.SX.sym("phi", n - 1)
+    theta, px, py = ca.SX.sym("theta"), ca.SX.sym("p_x"), ca.SX.sym("p_y")
+    v_phi = ca.SX.sym("v_phi", n - 1)
+    v_theta, v_t, v_n = ca.SX.sym("v_theta"), ca.SX.sym("v_t"), ca.SX.sym("v_n")
+    dv_phi = ca.SX.sym("vdot_phi", n - 1)
+    dv_theta, dv_t, dv_n = ca.SX.sym("vdot_theta"), ca.SX.sym("vdot_t"), ca.SX.sym("vdot_n")
+    u = ca.SX.sym("u", n - 1)
+
+    k1 = mu_n / l
+    k2 = n * m + n * mu_n
+    c_p = (c_n - c_t) / (2 * l)
+    s = ca.dot(ebar, phi)                      # ebar^T phi
+    ADt_phi = A @ D.T @ phi
+    P_v = ca.dot(phi, A @ Dbar @ v_phi)        # phi^T A Dbar v_phi
+    P_dv = ca.dot(phi, A @ Dbar @ dv_phi)      # phi^T A Dbar vdot_phi
+    inv_k3 = n * m * k2 - (k1 * s) ** 2         # 1 / k3
+
+    # (40e) multiplied by k2 / N = m + mu_n
+    r_phi = ((m + mu_n) * dv_phi + c_n * v_phi - (k1 / 2 * dv_t + c_p * v_t) * ADt_phi
+             - D @ D.T @ u)
+    # (40f) multiplied by 1 + lambda_3
+    r_theta = (1 + lam3) * dv_theta + lam1 * v_theta - lam2 / (n - 1) * v_t * s
+    # (40g) multiplied by 1 / k3
+    r_t = (inv_k3 * dv_t
+           - (k1 * 2 * c_p * s**2 - k2 * c_t * n) * v_t
+           - (k2 * 2 * c_p * s - k1 * c_n * n * s) * v_n
+           + (k2 * k1 / 2 * P_dv + k2 * c_p * P_v))
+    # (40h) multiplied by 1 / k3, with the corrected last bracket
+    r_n = (inv_k3 * dv_n
+           - (n * m * 2 * c_p * s - k1 * c_t * n * s) * v_t
+           - (k1 * 2 * c_p * s**2 - n**2 * m * c_n) * v_n
+           + s * (k1 * c_p * P_v + k1**2 / 2 * P_dv))
+    residual = ca.vertcat(r_phi, r_theta, r_t, r_n)
+
+    q = ca.vertcat(phi, theta, px, py)
+    v = ca.vertcat(v_phi, v_theta, v_t, v_n)
+    vdot = ca.vertcat(dv_phi, dv_theta, dv_t, dv_n)
+    cm_velocity = ca.vertcat(v_t * ca.cos(theta) - v_n * ca.sin(theta),     # (40c)
+                             v_t * ca.sin(theta) + v_n * ca.cos(theta))     # (40d)
+    qdot = ca.vertcat(v_phi, v_theta, cm_velocity)
+
+    # link centres, eq. (14), relative to the CM and rotated into the global frame
+    t_rel = -l * Dbar @ ebar
+    n_rel = -Dbar @ phi
+    X = px + ca.cos(theta) * t_rel - ca.sin(theta) * n_rel
+    Y = py + ca.sin(theta) * t_rel + ca.cos(theta) * n_rel
+    # kinetic energy of the links' translation (15) and the normal added mass
+    n_dot = v_n - Dbar @ v_phi
+    energy = 0.5 * (n * m * v_t**2 + (m + mu_n) * ca.sumsqr(n_dot))
+
+    S = np.hstack([np.eye(n - 1), np.zeros((n - 1, 3))])
+    names = ([f"phi{i + 1}" for i in range(n - 1)] + ["theta", "p_x", "p_y"]
+             + [f"v_phi{i + 1}" for i in range(n - 1)] + ["v_theta", "v_t", "v_n"])
+    return build_model(
+        name="control-oriented", n_links=n, q=q, v=v, p=p, vdot=vdot, u=u, qdot=qdot,
+        residual=residual, joint_selector=S, state_names=names,
+        param_names=ControlOrientedParams.SYMBOLS,
+        cm_position=ca.vertcat(px, py), cm_velocity=cm_velocity, heading=theta,
+        forward_velocity=v_t, link_x=X, link_y=Y,
+        link_angles=theta * ca.DM.ones(n), energy=energy,
+        default_params=params.vector(), options={}, joint_unit="m")

@@ -1,0 +1,246 @@
+"""Robot and fluid parameters of both models, as frozen, validated dataclasses.
+
+Units are SI throughout. The complex model (Section II of the paper and its
+reference [1]) uses the *half* link length ``l``; the control-oriented model
+(Section IV) uses the *full* link length ``l`` (the distance between adjacent
+link centres). Each class documents which one it holds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
+
+__all__ = [
+    "ComplexParams",
+    "ControlOrientedParams",
+    "EllipticLink",
+    "check_finite",
+    "check_positive",
+    "check_nonnegative",
+]
+
+
+def check_finite(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return value
+
+
+def check_positive(name: str, value: float, unit: str = "") -> float:
+    value = check_finite(name, value)
+    if value <= 0.0:
+        raise ValueError(f"{name} must be > 0{(' ' + unit) if unit else ''}, got {value!r}")
+    return value
+
+
+def check_nonnegative(name: str, value: float, unit: str = "") -> float:
+    value = check_finite(name, value)
+    if value < 0.0:
+        raise ValueError(f"{name} must be >= 0{(' ' + unit) if unit else ''}, got {value!r}")
+    return value
+
+
+def _check_links(n_links: int) -> int:
+    if isinstance(n_links, bool) or int(n_links) != n_links:
+        raise ValueError(f"n_links must be an integer >= 2, got {n_links!r}")
+    n_links = int(n_links)
+    if not 2 <= n_links <= 100:
+        raise ValueError(f"n_links must be in [2, 100], got {n_links}")
+    return n_links
+
+
+@dataclass(frozen=True)
+class EllipticLink:
+    """Geometry of one elliptic link and the fluid it moves in.
+
+    Attributes:
+        semi_axis_a: semi-axis of the cross section normal to the swimming plane's
+            normal direction, a [m] (the side the fluid sees when moving sideways).
+        semi_axis_b: the other semi-axis of the cross section, b [m].
+        half_length: half the link length, l [m] (link length 2l).
+        density: fluid density rho [kg/m^3].
+        friction_coefficient: skin friction coefficient C_f [-].
+        drag_coefficient: normal drag coefficient C_D [-].
+        added_mass_coefficient: added mass coefficient C_A [-].
+        added_inertia_coefficient: added inertia coefficient C_M [-].
+    """
+
+    semi_axis_a: float = 0.03
+    semi_axis_b: float = 0.05
+    half_length: float = 0.07
+    density: float = 1000.0
+    friction_coefficient: float = 0.03
+    drag_coefficient: float = 1.0
+    added_mass_coefficient: float = 1.0
+    added_inertia_coefficient: float = 1.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            check_positive(f.name, getattr(self, f.name))
+
+
+@dataclass(frozen=True)
+class ComplexParams:
+    """Parameters of the complex (revolute-joint) model, Section II and [1].
+
+    Attributes:
+        n_links: number of links N [-], in [2, 100].
+        mass: mass of one link m [kg].
+        half_length: half link length l [m]; adjacent centres are 2l apart.
+        inertia: moment of inertia of one link about its centre J [kg m^2].
+        c_t: linear drag coefficient, tangential [N s/m].
+        c_n: linear drag coefficient, normal [N s/m].
+        mu_n: added mass in the normal direction [kg].
+        lambda_1: added-mass fluid torque coefficient [kg m^2].
+        lambda_2: linear drag torque coefficient [N m s].
+        lambda_3: nonlinear drag torque coefficient [N m s^2].
+        c_t2: quadratic drag coefficient, tangential [N s^2/m^2] (used only when
+            the model is built with ``quadratic_drag=True``).
+        c_n2: quadratic drag coefficient, normal [N s^2/m^2] (idem).
+        current: constant irrotational current (V_x, V_y) [m/s] (used only when
+            the model is built with ``current=True``).
+    """
+
+    n_links: int = 10
+    mass: float = 0.6597
+    half_length: float = 0.07
+    inertia: float = 0.6597 * 0.07**2 / 3.0
+    c_t: float = 0.2639
+    c_n: float = 4.2
+    mu_n: float = 0.3957
+    lambda_1: float = 2.2988e-7
+    lambda_2: float = 4.3103e-4
+    lambda_3: float = 0.0
+    c_t2: float = 0.2639
+    c_n2: float = 4.2
+    current: tuple[float, float] = (0.0, 0.0)
+
+    #: order of the symbolic parameter vector of the complex model
+    SYMBOLS = ("mass", "half_length", "inertia", "c_t", "c_n", "mu_n",
+               "lambda_1", "lambda_2", "lambda_3", "c_t2", "c_n2",
+               "current_x", "current_y")
+
+    def __post_init__(self):
+        object.__setattr__(self, "n_links", _check_links(self.n_links))
+        check_positive("mass", self.mass, "kg")
+        check_positive("half_length", self.half_length, "m")
+        check_positive("inertia", self.inertia, "kg m^2")
+        for name in ("c_t", "c_n", "mu_n", "lambda_1", "lambda_2", "lambda_3",
+                     "c_t2", "c_n2"):
+            check_nonnegative(name, getattr(self, name))
+        if len(self.current) != 2:
+            raise ValueError(f"current must be (V_x, V_y) in m/s, got {self.current!r}")
+        object.__setattr__(self, "current",
+                           tuple(check_finite(f"current[{i}]", v)
+                                 for i, v in enumerate(self.current)))
+
+    @classmethod
+    def paper(cls, n_links: int = 10) -> "ComplexParams":
+        """The complex-model preset of Section V-A (no nonlinear torque, lambda_3 = 0)."""
+        return cls(n_links=n_links)
+
+    @classmethod
+    def from_geometry(cls, link: EllipticLink | None = None, n_links: int = 10,
+                      **overrides) -> "ComplexParams":
+        """Coefficients from elliptic link geometry (reading notes, 'Parameters').
+
+        ``lambda_3`` is the geometric value here; :meth:`paper` sets it to zero as
+        the paper's comparison does.
+        """
+        g = link or EllipticLink()
+        a, b, l, rho = g.semi_axis_a, g.semi_axis_b, g.half_length, g.density
+        cf, cd, ca, cm = (g.friction_coefficient, g.drag_coefficient,
+                          g.added_mass_coefficient, g.added_inertia_coefficient)
+        mass = rho * math.pi * a * b * 2 * l             # neutrally buoyant
+        c_t = 0.5 * rho * math.pi * cf * (a + b) / 2 * 2 * l
+        c_n = 0.5 * rho * cd * 2 * a * 2 * l
+        values = dict(
+            n_links=n_links,
+            mass=mass,
+            half_length=l,
+            inertia=mass * l**2 / 3.0,                   # slender rod of length 2l
+            c_t=c_t,
+            c_n=c_n,
+            mu_n=rho * math.pi * ca * a**2 * 2 * l,
+            lambda_1=rho * math.pi * cm * (a**2 - b**2) ** 2 * l**3 / 12,
+            lambda_2=rho * math.pi * cf * (a + b) * l**3 / 6,
+            lambda_3=rho * math.pi * cf * (a + b) * l**4 / 8,
+            c_t2=c_t,
+            c_n2=c_n,
+        )
+        values.update(overrides)
+        return cls(**values)
+
+    def vector(self) -> np.ndarray:
+        """Numeric parameter vector in the order of :attr:`SYMBOLS`."""
+        return np.array([self.mass, self.half_length, self.inertia, self.c_t,
+                         self.c_n, self.mu_n, self.lambda_1, self.lambda_2,
+                         self.lambda_3, self.c_t2, self.c_n2, *self.current])
+
+    def replace(self, **changes) -> "ComplexParams":
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["current"] = list(self.current)
+        return d
+
+
+@dataclass(frozen=True)
+class ControlOrientedParams:
+    """Parameters of the control-oriented (prismatic-joint) model, eq. (40).
+
+    Attributes:
+        n_links: number of links N [-], in [2, 100].
+        mass: mass of one link m [kg].
+        link_length: full link length l [m] (distance between adjacent centres).
+        c_t: tangential drag coefficient [N s/m].
+        c_n: normal drag coefficient [N s/m].
+        mu_n: added mass in the normal direction [kg].
+        lambda_1: rotational damping, eq. (37) [1/s].
+        lambda_2: turning gain, eq. (35) [1/m^2].
+        lambda_3: added-mass rotational coefficient, eq. (36) [-].
+    """
+
+    n_links: int = 10
+    mass: float = 0.6597
+    link_length: float = 0.14
+    c_t: float = 0.45
+    c_n: float = 5.0
+    mu_n: float = 0.4
+    lambda_1: float = 0.5
+    lambda_2: float = 20.0
+    lambda_3: float = 0.01
+
+    SYMBOLS = ("mass", "link_length", "c_t", "c_n", "mu_n",
+               "lambda_1", "lambda_2", "lambda_3")
+    #: the fluid coefficients a calibration may fit
+    COEFFICIENTS = ("c_t", "c_n", "mu_n", "lambda_1", "lambda_2", "lambda_3")
+
+    def __post_init__(self):
+        object.__setattr__(self, "n_links", _check_links(self.n_links))
+        check_positive("mass", self.mass, "kg")
+        check_positive("link_length", self.link_length, "m")
+        for name in self.COEFFICIENTS:
+            check_nonnegative(name, getattr(self, name))
+
+    @classmethod
+    def paper(cls, n_links: int = 10) -> "ControlOrientedParams":
+        """The control-oriented preset of Section V-A (tuned by hand in the paper)."""
+        return cls(n_links=n_links)
+
+    def vector(self) -> np.ndarray:
+        return np.array([getattr(self, s) for s in self.SYMBOLS], dtype=float)
+
+    def replace(self, **changes) -> "ControlOrientedParams":
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def coefficients(self) -> dict:
+        return {k: getattr(self, k) for k in self.COEFFICIENTS}

@@ -1,0 +1,186 @@
+"""The result of a simulation: a typed trajectory with one array layout.
+
+Layout: every time series is an array whose first axis is time (``K`` samples,
+``t`` of shape ``(K,)``); vectors per sample run along the second axis. Units
+are SI; joint quantities are in the model's joint unit (rad for the complex
+model, m for the control-oriented model), actuator values in N m or N.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Trajectory"]
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A simulated trajectory.
+
+    Attributes:
+        model: model name.
+        t: sample times [s], shape (K,).
+        x: states, shape (K, n_x), columns named by ``state_names``.
+        u: actuator torques [N m] or forces [N], shape (K, N-1).
+        state_names: names of the columns of ``x``.
+        cm_position: CM position in the global frame [m], (K, 2).
+        cm_velocity: CM velocity in the global frame [m/s], (K, 2).
+        heading: orientation [rad] (mean link angle for the complex model), (K,).
+        forward_velocity: CM velocity along the heading [m/s], (K,).
+        link_x, link_y: link centres in the global frame [m], (K, N).
+        link_angles: link angles [rad], (K, N).
+        joint_coordinates: phi [rad or m], (K, N-1).
+        joint_velocities: phi_dot [rad/s or m/s], (K, N-1).
+        power: mechanical actuator power ``sum_i u_i phi_dot_i`` [W], (K,).
+        params: numeric model parameters used.
+        param_names: their names.
+        solver_stats: integrator statistics summed over segments.
+        settings: the resolved settings (gait, controller, tolerances, ...).
+        status: ``"success"`` or a message saying why the run stopped early; the
+            arrays hold what was computed up to that point.
+    """
+
+    model: str
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    state_names: tuple[str, ...]
+    cm_position: np.ndarray
+    cm_velocity: np.ndarray
+    heading: np.ndarray
+    forward_velocity: np.ndarray
+    link_x: np.ndarray
+    link_y: np.ndarray
+    link_angles: np.ndarray
+    joint_coordinates: np.ndarray
+    joint_velocities: np.ndarray
+    power: np.ndarray
+    params: np.ndarray
+    param_names: tuple[str, ...]
+    solver_stats: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
+    status: str = "success"
+
+    SERIES = ("cm_position", "cm_velocity", "heading", "forward_velocity", "link_x",
+              "link_y", "link_angles", "joint_coordinates", "joint_velocities", "u",
+              "power")
+
+    @property
+    def success(self) -> bool:
+        return self.status == "success"
+
+    @property
+    def final_time(self) -> float:
+        return float(self.t[-1])
+
+    def window_mask(self, window: tuple[float, float]) -> np.ndarray:
+        a, b = window
+        if not b > a:
+            raise ValueError(f"window must satisfy t_end > t_start, got {window}")
+        mask = (self.t >= a - 1e-12) & (self.t <= b + 1e-12)
+        if mask.sum() < 2:
+            raise ValueError(f"window [{a}, {b}] s holds fewer than two samples of the "
+                             f"trajectory (t in [{self.t[0]}, {self.t[-1]}] s)")
+        return mask
+
+    def time_average(self, values: np.ndarray, window: tuple[float, float]) -> float:
+        """Trapezoidal time average of a (K,) series over ``window``."""
+        m = self.window_mask(window)
+        t, y = self.t[m], np.asarray(values)[m]
+        return float(np.trapezoid(y, t) / (t[-1] - t[0]))
+
+    def mean_forward_velocity(self, window: tuple[float, float]) -> float:
+        """Mean CM speed along the heading over ``window`` [m/s]."""
+        return self.time_average(self.forward_velocity, window)
+
+    def mean_power(self, window: tuple[float, float], absolute: bool = False) -> float:
+        """Mean actuator power [W]; ``absolute`` uses ``sum |u_i phi_dot_i|``."""
+        if absolute:
+            p = np.sum(np.abs(self.u * self.joint_velocities), axis=1)
+        else:
+            p = self.power
+        return self.time_average(p, window)
+
+    def heading_change(self, window: tuple[float, float]) -> float:
+        """Change of heading between the two ends of ``window`` [rad], each end
+        averaged over the gait period before it when ``settings`` has the period."""
+        m = self.window_mask(window)
+        idx = np.flatnonzero(m)
+        period = self.settings.get("gait", {}).get("frequency")
+        h = self.heading
+        if period:
+            span = 2 * np.pi / period
+
+            def avg_at(k):
+                sel = (self.t <= self.t[k] + 1e-12) & (self.t >= self.t[k] - span - 1e-12)
+                return h[sel].mean()
+            return float(avg_at(idx[-1]) - avg_at(idx[0]))
+        return float(h[idx[-1]] - h[idx[0]])
+
+    # ------------------------------------------------------------------ export
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat named columns (one per scalar series), for tables."""
+        cols = {"t": self.t}
+        for i, name in enumerate(self.state_names):
+            cols[name] = self.x[:, i]
+        cols["cm_x"], cols["cm_y"] = self.cm_position[:, 0], self.cm_position[:, 1]
+        cols["cm_vx"], cols["cm_vy"] = self.cm_velocity[:, 0], self.cm_velocity[:, 1]
+        cols["heading"] = self.heading
+        cols["forward_velocity"] = self.forward_velocity
+        for i in range(self.u.shape[1]):
+            cols[f"actuator{i + 1}"] = self.u[:, i]
+        cols["power"] = self.power
+        return cols
+
+    def to_csv(self, path) -> Path:
+        path = Path(path)
+        cols = self.columns()
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(list(cols))
+            w.writerows(np.column_stack(list(cols.values())).tolist())
+        return path
+
+    def to_xarray(self):
+        import xarray as xr
+
+        n = self.link_x.shape[1]
+        coords = {"time": self.t, "state": list(self.state_names),
+                  "link": np.arange(1, n + 1), "joint": np.arange(1, n),
+                  "axis": ["x", "y"], "param": list(self.param_names)}
+        data = {
+            "x": (("time", "state"), self.x),
+            "actuator": (("time", "joint"), self.u),
+            "cm_position": (("time", "axis"), self.cm_position),
+            "cm_velocity": (("time", "axis"), self.cm_velocity),
+            "heading": (("time",), self.heading),
+            "forward_velocity": (("time",), self.forward_velocity),
+            "link_x": (("time", "link"), self.link_x),
+            "link_y": (("time", "link"), self.link_y),
+            "link_angles": (("time", "link"), self.link_angles),
+            "joint_coordinates": (("time", "joint"), self.joint_coordinates),
+            "joint_velocities": (("time", "joint"), self.joint_velocities),
+            "power": (("time",), self.power),
+            "params": (("param",), self.params),
+        }
+        ds = xr.Dataset(data, coords=coords)
+        units = {"cm_position": "m", "cm_velocity": "m/s", "heading": "rad",
+                 "forward_velocity": "m/s", "link_x": "m", "link_y": "m",
+                 "link_angles": "rad", "power": "W", "time": "s"}
+        for k, unit in units.items():
+            ds[k].attrs["units"] = unit
+        ds.attrs.update(model=self.model, status=self.status,
+                        settings=json.dumps(self.settings),
+                        solver_stats=json.dumps(self.solver_stats))
+        return ds
+
+    def to_netcdf(self, path) -> Path:
+        """Write a labelled netCDF file (scipy backend, no C library needed)."""
+        path = Path(path)
+        self.to_xarray().to_netcdf(path, engine="scipy")
+        return path
