@@ -1,0 +1,64 @@
+"""Helpers shared by the sub-commands: JSON on stdout, messages on stderr."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+__all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "Progress"]
+
+
+def to_jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def emit_json(obj) -> None:
+    """Print one JSON object on stdout."""
+    sys.stdout.write(json.dumps(to_jsonable(obj)) + "\n")
+    sys.stdout.flush()
+
+
+def info(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def add_json_flag(parser) -> None:
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object (SI units) on stdout")
+
+
+class Progress:
+    """A one-line progress indicator on stderr with an estimate of the time left."""
+
+    def __init__(self, label: str, enabled: bool = True):
+        import time
+        self.label, self.enabled, self._t0, self._time = label, enabled, time.perf_counter(), time
+
+    def __call__(self, done: float, total: float) -> None:
+        if not self.enabled or total <= 0:
+            return
+        frac = min(max(done / total, 0.0), 1.0)
+        elapsed = self._time.perf_counter() - self._t0
+        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  "
+                         f"elapsed {elapsed:6.1f} s  left {eta:6.1f} s")
+        if frac >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()

@@ -1,0 +1,27 @@
+"""``snakeocp reproduce``: the paper's Figs. 5 and 6 and a summary table."""
+
+from __future__ import annotations
+
+from ..reproduce import reproduce_figures
+from ._common import add_json_flag, emit_json, info
+
+
+def register(sub) -> None:
+    p = sub.add_parser("reproduce", help="write the paper's Figs. 5 and 6 and a summary",
+                       description="Simulate both models in the Fig. 5 and Fig. 6 "
+                                   "scenarios (0-200 s) and write overlaid figures, the "
+                                   "trajectories (CSV) and a summary table.")
+    p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
+    p.add_argument("--rtol", type=float, default=1e-8)
+    p.add_argument("--atol", type=float, default=1e-8)
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    summary = reproduce_figures(args.out, rtol=args.rtol, atol=args.atol, progress=info)
+    info(f"wrote {args.out}/fig5.png, fig6.png, summary.md, summary.json")
+    info(open(f"{args.out}/summary.md").read())
+    if args.json:
+        emit_json(summary)
+    return 0

@@ -1,0 +1,141 @@
+"""``snakeocp simulate``: one run of either model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..gaits import Gait, JointPD, OffsetSchedule
+from ..models import make_model
+from ..reports import trajectory_summary
+from ..scenarios import SCENARIOS, paper_scenario
+from ..simulate import simulate
+from ._common import Progress, add_json_flag, emit_json, info
+
+
+def _offset_interval(text: str):
+    try:
+        a, b, v = (float(z) for z in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--offset must be T_START:T_END:VALUE, got {text!r}") from None
+    return (a, b, v)
+
+
+def add_gait_arguments(p) -> None:
+    """Gait and run options shared by the commands that simulate."""
+    p.add_argument("--model", required=True, choices=["complex", "control-oriented"],
+                   help="which model to simulate")
+    p.add_argument("--scenario", choices=SCENARIOS,
+                   help="start from one of the paper's scenarios; explicit options override it")
+    p.add_argument("--pattern", choices=["lateral", "eel"], help="gait, eq. (5) or (6)")
+    p.add_argument("--alpha", type=float,
+                   help="amplitude alpha (rad for complex, m for control-oriented)")
+    p.add_argument("--alpha-deg", type=float, help="amplitude alpha in degrees (complex)")
+    p.add_argument("--omega", type=float, help="angular frequency omega [rad/s]")
+    p.add_argument("--omega-deg", type=float, help="angular frequency omega [deg/s]")
+    p.add_argument("--beta", type=float, help="phase shift beta [rad]")
+    p.add_argument("--beta-deg", type=float, help="phase shift beta [deg]")
+    p.add_argument("--offset", action="append", type=_offset_interval, metavar="T0:T1:VALUE",
+                   help="joint offset phi_0 = VALUE on [T0, T1) (joint units); repeatable")
+    p.add_argument("--links", type=int, help="number of links N (default 10)")
+    p.add_argument("--kp", type=float, help="PD gain k_p (default 200)")
+    p.add_argument("--kd", type=float, help="PD gain k_d (default 50)")
+    p.add_argument("--controller", choices=["acceleration", "torque"],
+                   help="PD on commanded joint accelerations (eq. 41, default) or on torques")
+    p.add_argument("--t-final", type=float, help="horizon [s]")
+    p.add_argument("--dt", type=float, help="output sample spacing [s] (default 0.05)")
+    p.add_argument("--solver", choices=["idas", "cvodes"], default="idas")
+    p.add_argument("--rtol", type=float, default=1e-8)
+    p.add_argument("--atol", type=float, default=1e-8)
+    p.add_argument("--params", metavar="FILE",
+                   help="coefficient file (TOML or JSON) in place of the model's preset")
+
+
+def resolve_run(args):
+    """(model, gait, controller, timepts, params, window, turns) from parsed arguments."""
+    from ..params import ComplexParams, ControlOrientedParams
+    from ..coefficients import load_params
+
+    n = args.links if args.links is not None else 10
+    if args.scenario:
+        sc = paper_scenario(args.scenario, args.model)
+        gait, ctrl, tf, dt = sc.gait, sc.controller, sc.t_final, sc.dt
+        window, turns = sc.velocity_window, sc.turns
+    else:
+        gait, ctrl, tf, dt, window, turns = None, JointPD(), 60.0, 0.05, None, ()
+    pattern = args.pattern or (gait.pattern if gait else "lateral")
+    if args.alpha is not None and args.alpha_deg is not None:
+        raise ValueError("give --alpha or --alpha-deg, not both")
+    if args.alpha_deg is not None:
+        alpha = math.radians(args.alpha_deg)
+    elif args.alpha is not None:
+        alpha = args.alpha
+    elif gait is not None:
+        alpha = gait.amplitude
+    else:
+        alpha = math.radians(30.0) if args.model == "complex" else 0.05
+    omega = (math.radians(args.omega_deg) if args.omega_deg is not None else
+             args.omega if args.omega is not None else
+             gait.frequency if gait else math.radians(120.0))
+    beta = (math.radians(args.beta_deg) if args.beta_deg is not None else
+            args.beta if args.beta is not None else
+            gait.phase_shift if gait else math.radians(40.0))
+    offset = (OffsetSchedule(tuple(args.offset)) if args.offset else
+              gait.offset if gait else OffsetSchedule())
+    gait = Gait(pattern, alpha, omega, beta, offset)
+    ctrl = JointPD(args.kp if args.kp is not None else ctrl.kp,
+                   args.kd if args.kd is not None else ctrl.kd,
+                   args.controller or ctrl.kind)
+    tf = args.t_final if args.t_final is not None else tf
+    dt = args.dt if args.dt is not None else dt
+    if not (math.isfinite(tf) and tf > 0):
+        raise ValueError(f"--t-final must be > 0 s, got {tf}")
+    if not (math.isfinite(dt) and 0 < dt <= tf):
+        raise ValueError(f"--dt must be in (0, t_final] s, got {dt}")
+    if args.params:
+        params = load_params(args.params, args.model, n_links=n)
+    else:
+        params = (ComplexParams.paper(n) if args.model == "complex"
+                  else ControlOrientedParams.paper(n))
+    model = make_model(args.model, params)
+    timepts = np.linspace(0.0, tf, int(round(tf / dt)) + 1)
+    if window is not None and window[1] > tf:
+        window = None
+    return model, gait, ctrl, timepts, params, window, list(turns)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate one model for a gait or a paper scenario",
+                       description="Simulate either model under the joint PD controller.")
+    add_gait_arguments(p)
+    p.add_argument("--window", type=float, nargs=2, metavar=("T0", "T1"),
+                   help="window for the mean forward velocity [s] (default: the "
+                        "scenario's, else the second half of the run)")
+    p.add_argument("--out", metavar="FILE", help="write the trajectory (.csv or .nc)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    model, gait, ctrl, timepts, params, window, turns = resolve_run(args)
+    if args.window:
+        window = tuple(args.window)
+    prog = Progress(f"simulate {model.name}", enabled=True)
+    traj = simulate(model, gait, ctrl, timepts=timepts, params=params, solver=args.solver,
+                    rtol=args.rtol, atol=args.atol, progress=prog)
+    summary = trajectory_summary(traj, window, turns)
+    if args.out:
+        path = traj.to_netcdf(args.out) if args.out.endswith(".nc") else traj.to_csv(args.out)
+        summary["output_file"] = str(path)
+        info(f"wrote {path}")
+    if not traj.success:
+        info(f"warning: {traj.status}")
+    if args.json:
+        emit_json(summary)
+    else:
+        info(f"{model.name}: final position ({summary['final_position'][0]:.4f}, "
+             f"{summary['final_position'][1]:.4f}) m, heading "
+             f"{summary['final_heading_deg']:.2f} deg, mean forward velocity "
+             f"{summary['mean_forward_velocity']:.5f} m/s over {summary['velocity_window']} s")
+    return 0 if traj.success else 1

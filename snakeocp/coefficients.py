@@ -1,0 +1,94 @@
+"""Coefficient files (TOML or JSON) that replace a model's preset.
+
+A file holds a table of parameter values under the model's name or at top
+level, for example::
+
+    model = "control-oriented"
+    [coefficients]
+    c_t = 0.45
+    c_n = 5.0
+    mu_n = 0.4
+    lambda_1 = 0.5
+    lambda_2 = 20.0
+    lambda_3 = 0.01
+    amplitude_map = 0.18   # optional, m/rad (calibration output)
+
+Keys are the fields of :class:`~snakeocp.params.ComplexParams` or
+:class:`~snakeocp.params.ControlOrientedParams`; anything else is an error that
+names the key.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+
+from .params import ComplexParams, ControlOrientedParams
+
+__all__ = ["load_coefficient_file", "load_params", "save_coefficient_file"]
+
+_EXTRA_KEYS = {"amplitude_map"}
+
+
+def load_coefficient_file(path) -> dict:
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"coefficient file {path} does not exist")
+    text = path.read_text()
+    if path.suffix.lower() == ".json":
+        data = json.loads(text)
+    elif path.suffix.lower() == ".toml":
+        data = tomllib.loads(text)
+    else:
+        raise ValueError(f"coefficient file must end in .toml or .json, got {path.name}")
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a table of coefficients")
+    return data
+
+
+def load_params(path, model: str, n_links: int = 10):
+    """Parameters of ``model`` with the values in the file at ``path``."""
+    data = load_coefficient_file(path)
+    declared = data.get("model")
+    if declared is not None and declared != model:
+        raise ValueError(f"{path}: the file is for model {declared!r}, not {model!r}")
+    table = data.get("coefficients", {k: v for k, v in data.items() if k != "model"})
+    cls = ComplexParams if model == "complex" else ControlOrientedParams
+    allowed = {f.name for f in fields(cls)}
+    values = {}
+    for key, val in table.items():
+        if key in _EXTRA_KEYS:
+            continue
+        if key not in allowed:
+            raise ValueError(f"{path}: unknown coefficient {key!r} for the {model} model; "
+                             f"allowed: {sorted(allowed | _EXTRA_KEYS)}")
+        if key == "current":
+            val = tuple(val)
+        elif key == "n_links":
+            val = int(val)
+        elif not isinstance(val, (int, float)) or isinstance(val, bool):
+            raise ValueError(f"{path}: coefficient {key!r} must be a number, got {val!r}")
+        values[key] = val
+    values.setdefault("n_links", n_links)
+    base = cls.paper(values["n_links"])
+    return base.replace(**values)
+
+
+def save_coefficient_file(path, model: str, coefficients: dict, **extra) -> Path:
+    """Write ``coefficients`` (and extra metadata) as JSON or TOML by suffix."""
+    path = Path(path)
+    data = {"model": model, "coefficients": dict(coefficients), **extra}
+    if path.suffix.lower() == ".json":
+        path.write_text(json.dumps(data, indent=2) + "\n")
+    elif path.suffix.lower() == ".toml":
+        lines = [f'model = "{model}"']
+        for k, v in extra.items():
+            lines.append(f"{k} = {json.dumps(v)}")
+        lines.append("[coefficients]")
+        lines += [f"{k} = {float(v)!r}" for k, v in coefficients.items()]
+        path.write_text("\n".join(lines) + "\n")
+    else:
+        raise ValueError(f"coefficient file must end in .toml or .json, got {path.name}")
+    return path

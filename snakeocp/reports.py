@@ -1,0 +1,48 @@
+"""Scalar summaries of trajectories, shared by the command line and the studies."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .trajectory import Trajectory
+
+__all__ = ["trajectory_summary", "default_window"]
+
+
+def default_window(traj: Trajectory) -> tuple[float, float]:
+    """The second half of the run: past the start-up transient for the paper's gaits."""
+    t0, tf = float(traj.t[0]), float(traj.t[-1])
+    return (t0 + 0.5 * (tf - t0), tf)
+
+
+def trajectory_summary(traj: Trajectory, window=None, turns=()) -> dict:
+    """Final state, mean forward velocity over ``window`` and heading change of each turn.
+
+    SI units; keys ending in ``_deg`` are degrees.
+    """
+    window = tuple(window) if window is not None else default_window(traj)
+    out = {
+        "model": traj.model,
+        "status": traj.status,
+        "final_time": traj.final_time,
+        "final_position": traj.cm_position[-1].tolist(),
+        "final_heading": float(traj.heading[-1]),
+        "final_heading_deg": math.degrees(float(traj.heading[-1])),
+        "mean_forward_velocity": traj.mean_forward_velocity(window),
+        "velocity_window": list(window),
+        "mean_power": traj.mean_power(window),
+        "mean_absolute_power": traj.mean_power(window, absolute=True),
+        "max_abs_actuator": float(np.max(np.abs(traj.u))),
+        "solver_stats": traj.solver_stats,
+    }
+    turn_list = []
+    for a, b in turns:
+        if b <= traj.t[-1] + 1e-9:
+            dh = traj.heading_change((a, b))
+            turn_list.append({"window": [a, b], "heading_change": dh,
+                              "heading_change_deg": math.degrees(dh)})
+    if turn_list:
+        out["turns"] = turn_list
+    return out
