@@ -9,6 +9,7 @@ link centres). Each class documents which one it holds.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
@@ -42,6 +43,13 @@ def check_nonnegative(name: str, value: float, unit: str = "") -> float:
     if value < 0.0:
         raise ValueError(f"{name} must be >= 0{(' ' + unit) if unit else ''}, got {value!r}")
     return value
+
+
+def _warn_no_propulsion(c_t: float, c_n: float) -> None:
+    if c_n <= c_t:
+        warnings.warn(f"c_n = {c_n} <= c_t = {c_t}: anisotropic drag is what propels the "
+                      "robot (Property 1); with c_n <= c_t no forward propulsion is possible",
+                      UserWarning, stacklevel=3)
 
 
 def _check_links(n_links: int) -> int:
@@ -132,6 +140,7 @@ class ComplexParams:
         for name in ("c_t", "c_n", "mu_n", "lambda_1", "lambda_2", "lambda_3",
                      "c_t2", "c_n2"):
             check_nonnegative(name, getattr(self, name))
+        _warn_no_propulsion(self.c_t, self.c_n)
         if len(self.current) != 2:
             raise ValueError(f"current must be (V_x, V_y) in m/s, got {self.current!r}")
         object.__setattr__(self, "current",
@@ -227,6 +236,7 @@ class ControlOrientedParams:
         check_positive("link_length", self.link_length, "m")
         for name in self.COEFFICIENTS:
             check_nonnegative(name, getattr(self, name))
+        _warn_no_propulsion(self.c_t, self.c_n)
 
     @classmethod
     def paper(cls, n_links: int = 10) -> "ControlOrientedParams":

@@ -143,7 +143,7 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
              timepts, x0=None, params=None, solver: str = "idas", rtol: float = 1e-8,
              atol: float = 1e-8, max_steps: int = 200000,
              progress: Callable[[float, float], None] | None = None,
-             raise_on_failure: bool = False) -> Trajectory:
+             raise_on_failure: bool = True) -> Trajectory:
     """Simulate ``model`` following ``gait`` under ``controller`` on ``timepts``.
 
     Args:
@@ -159,8 +159,10 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
         solver: ``"idas"`` (default) or ``"cvodes"``.
         rtol, atol: integrator tolerances (> 0).
         progress: called as ``progress(t_reached, t_final)`` after each segment.
-        raise_on_failure: raise :class:`SimulationError` instead of returning a
-            truncated trajectory whose ``status`` says what went wrong.
+        raise_on_failure: when the integrator fails, raise :class:`SimulationError`
+            (default; its ``trajectory`` holds the samples computed before the
+            failure) instead of returning that truncated trajectory with a
+            ``status`` that says what went wrong.
     """
     controller = controller or JointPD()
     if solver not in SOLVERS:
@@ -196,8 +198,10 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
         try:
             res = F(**args)
         except RuntimeError as err:
-            status = (f"integrator {solver} failed in the segment [{ta:g}, {tb:g}] s "
-                      f"(phi_0 = {phi0:g}): {str(err).strip().splitlines()[-1]}")
+            reached = times[-1]
+            status = (f"integrator {solver} failed after t = {reached:g} s, in the segment "
+                      f"[{ta:g}, {tb:g}] s (phi_0 = {phi0:g}): "
+                      f"{str(err).strip().splitlines()[-1]}")
             break
         xs = np.array(res["xf"]).T
         keep = np.isin(pts, t_all)
