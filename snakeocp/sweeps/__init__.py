@@ -1,0 +1,18 @@
+"""Gait sweeps at scale: grids and random samples, local processes or Dask.
+
+* :class:`SweepSpec` (``spec.py``): what is swept, validated before any work;
+* :func:`evaluate_point` (``evaluate.py``): one point -> metrics;
+* :class:`SweepStore`, :func:`results_dataset` (``store.py``): the incremental
+  JSON-lines result file and its labelled xarray export;
+* :func:`run_sweep` (``runner.py``): serial, process-pool or Dask execution;
+* ``plots.py``: heat maps and the speed-power scatter with its Pareto front.
+"""
+
+from .evaluate import METRICS, evaluate_point
+from .runner import SweepError, SweepRun, check_scheduler, run_sweep
+from .spec import SweepSpec, sweepable_names
+from .store import SweepStore, read_sweep, results_dataset
+
+__all__ = ["SweepSpec", "sweepable_names", "evaluate_point", "METRICS", "SweepStore",
+           "read_sweep", "results_dataset", "run_sweep", "SweepRun", "SweepError",
+           "check_scheduler"]

@@ -1,0 +1,176 @@
+"""Evaluate one sweep point: simulate a whole number of gait periods, reduce to metrics.
+
+Each point starts from the zero state (as in the paper) and runs ``periods``
+gait periods ``T = 2 pi / omega``, sampled ``samples_per_period`` times per
+period. The metrics are averages over the last ``average_periods`` periods
+(the *window*), so for a periodic steady state they do not depend on where in
+the cycle the window starts:
+
+* ``mean_forward_velocity`` [m/s]: time average of the CM velocity along the
+  heading;
+* ``mean_power`` [W]: time average of the net actuator power ``sum u_i phidot_i``;
+* ``mean_absolute_power`` [W]: time average of ``sum |u_i phidot_i|`` (actuators
+  that cannot recover energy);
+* ``cost_of_transport`` [J/(kg m)]: ``mean_absolute_power / (N m |U|)`` with
+  ``U`` the mean forward velocity and ``N m`` the robot mass: energy spent per
+  unit mass and distance (NaN when ``|U| < 1e-4 m/s``: the robot does not
+  travel, so no distance is bought with the energy);
+* ``turning_rate`` [rad/s]: the period-averaged heading at the end of the
+  window minus that at its start, over the time between them (needs
+  ``average_periods >= 2``; NaN otherwise);
+* ``steady_change`` [-] and ``steady_state``: the relative change of the
+  per-period means of the forward velocity and of the absolute power between
+  the last two periods, the larger of the two (each relative to its last value,
+  floored at 1e-4 m/s and 1e-6 W so that a robot at rest is steady);
+  ``steady_state`` is ``steady_change <= steady_tol``;
+* ``max_abs_actuator`` [N m or N] over the window.
+
+A point whose simulation fails is returned with ``status = "failed"``, the
+metrics NaN and ``reason`` saying why; it never raises.
+
+Models and their integrators are cached per process (:func:`get_model`; the
+integrators live on the model object, see :func:`snakeocp.simulate.simulate`), so
+a worker builds each model once and reuses its integrator for every gait.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import warnings
+
+import numpy as np
+
+from ..gaits import Gait, JointPD
+from ..models import make_model
+from ..params import ComplexParams, ControlOrientedParams
+from ..simulate import simulate
+
+__all__ = ["evaluate_point", "get_model", "METRICS", "VELOCITY_FLOOR", "POWER_FLOOR"]
+
+#: metric names, in the order results list them
+METRICS = ("mean_forward_velocity", "mean_power", "mean_absolute_power",
+           "cost_of_transport", "turning_rate", "steady_change", "steady_state",
+           "max_abs_actuator")
+METRIC_UNITS = {"mean_forward_velocity": "m/s", "mean_power": "W",
+                "mean_absolute_power": "W", "cost_of_transport": "J/(kg m)",
+                "turning_rate": "rad/s", "steady_change": "1", "steady_state": "1",
+                "max_abs_actuator": "N m or N"}
+VELOCITY_FLOOR = 1e-4     # m/s
+POWER_FLOOR = 1e-6        # W
+
+_MODELS: dict = {}
+_LOCK = threading.Lock()  # one evaluation at a time per process (threaded Dask workers)
+
+
+def get_model(model: str, n_links: int, options: dict):
+    """The process-wide cached model for ``(model, n_links, options)``."""
+    key = (model, int(n_links), tuple(sorted(options.items())))
+    m = _MODELS.get(key)
+    if m is None:
+        if model == "complex":
+            m = make_model(model, ComplexParams.paper(int(n_links)), **options)
+        else:
+            m = make_model(model, ControlOrientedParams.paper(int(n_links)))
+        _MODELS[key] = m
+    return m
+
+
+def _params(model: str, values: dict):
+    n = int(values["n_links"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")        # c_n <= c_t is a legitimate sweep point
+        if model == "complex":
+            kw = {k: values[k] for k in ComplexParams.SYMBOLS if not k.startswith("current")}
+            return ComplexParams(n_links=n, current=(values["current_x"], values["current_y"]),
+                                 **kw)
+        return ControlOrientedParams(n_links=n, **{k: values[k]
+                                                   for k in ControlOrientedParams.SYMBOLS})
+
+
+def _period_means(t, y, period, n_periods_back):
+    """Trapezoidal means of ``y`` over each of the last ``n_periods_back`` periods."""
+    out = []
+    tf = t[-1]
+    for k in range(n_periods_back, 0, -1):
+        a, b = tf - k * period, tf - (k - 1) * period
+        m = (t >= a - 1e-9 * period) & (t <= b + 1e-9 * period)
+        out.append(float(np.trapezoid(y[m], t[m]) / (t[m][-1] - t[m][0])))
+    return out
+
+
+def nan_metrics() -> dict:
+    return {k: (False if k == "steady_state" else math.nan) for k in METRICS}
+
+
+def trajectory_metrics(traj, period: float, average_periods: int, robot_mass: float,
+                       steady_tol: float) -> dict:
+    """The metrics of a trajectory sampled on a whole number of gait periods."""
+    t = traj.t
+    window = (t[-1] - average_periods * period, t[-1])
+    v = traj.mean_forward_velocity(window)
+    p_net = traj.mean_power(window)
+    p_abs = traj.mean_power(window, absolute=True)
+    cot = p_abs / (robot_mass * abs(v)) if abs(v) >= VELOCITY_FLOOR else math.nan
+    if average_periods >= 2:
+        h = _period_means(t, traj.heading, period, average_periods)
+        turning = (h[-1] - h[0]) / ((average_periods - 1) * period)
+    else:
+        turning = math.nan
+    abs_power = np.sum(np.abs(traj.u * traj.joint_velocities), axis=1)
+    if t[-1] - t[0] >= 2 * period - 1e-9 * period:
+        v2 = _period_means(t, traj.forward_velocity, period, 2)
+        p2 = _period_means(t, abs_power, period, 2)
+        change = max(abs(v2[1] - v2[0]) / max(abs(v2[1]), VELOCITY_FLOOR),
+                     abs(p2[1] - p2[0]) / max(abs(p2[1]), POWER_FLOOR))
+    else:
+        change = math.nan
+    mask = traj.window_mask(window)
+    return {"mean_forward_velocity": v, "mean_power": p_net, "mean_absolute_power": p_abs,
+            "cost_of_transport": cot, "turning_rate": turning, "steady_change": change,
+            "steady_state": bool(change <= steady_tol),
+            "max_abs_actuator": float(np.max(np.abs(traj.u[mask])))}
+
+
+def evaluate_point(settings: dict) -> dict:
+    """Metrics of one point from :meth:`SweepSpec.settings`; never raises.
+
+    Returns ``{"index", "status" ("ok" | "failed"), "reason", <metrics>,
+    "simulated_time", "wall_time"}``.
+    """
+    with _LOCK:
+        return _evaluate(settings)
+
+
+def _evaluate(s: dict) -> dict:
+    wall0 = time.perf_counter()
+    values = s["values"]
+    out = {"index": s["index"], "status": "ok", "reason": "", **nan_metrics(),
+           "simulated_time": 0.0}
+    try:
+        model = get_model(s["model"], values["n_links"], s["options"])
+        params = _params(s["model"], values)
+        gait = Gait(s["pattern"], values["alpha"], values["omega"], values["beta"],
+                    values["offset"])
+        ctrl = JointPD(values["kp"], values["kd"], s["controller"])
+        period = gait.period
+        n_samples = int(round(s["periods"] * s["samples_per_period"]))
+        timepts = np.linspace(0.0, s["periods"] * period, n_samples + 1)
+        traj = simulate(model, gait, ctrl, timepts=timepts, params=params,
+                        solver=s["solver"], rtol=s["rtol"], atol=s["atol"],
+                        raise_on_failure=False)
+        out["simulated_time"] = float(traj.t[-1] - traj.t[0])
+        if not traj.success:
+            out["status"], out["reason"] = "failed", traj.status
+        elif not (np.all(np.isfinite(traj.x)) and np.all(np.isfinite(traj.u))):
+            out["status"], out["reason"] = "failed", "the state or actuator values became non-finite"
+        else:
+            robot_mass = values["n_links"] * values["mass"]
+            out.update(trajectory_metrics(traj, period, s["average_periods"], robot_mass,
+                                          s["steady_tol"]))
+    except Exception as err:        # a point never stops the sweep: say why it failed
+        out["status"] = "failed"
+        out["reason"] = f"{type(err).__name__}: {str(err).strip().splitlines()[-1] if str(err).strip() else ''}"
+    out["wall_time"] = time.perf_counter() - wall0
+    return out

@@ -1,0 +1,224 @@
+"""Run a sweep: in this process, on local worker processes, or on a Dask cluster.
+
+:func:`run_sweep` validates everything first (the spec on construction, the
+scheduler address with a short connection timeout, the result file's header),
+then evaluates only the points the result file does not hold yet, appending
+each as it finishes. A point that fails is recorded with its reason; the sweep
+goes on. Results do not depend on the executor: every point is a pure function
+of its settings, evaluated by the same code in a fresh worker.
+
+Executors:
+
+* ``workers=1`` (and no scheduler): in this process, one point after the other;
+* ``workers=None`` or ``> 1``: a :class:`concurrent.futures.ProcessPoolExecutor`
+  of that many processes (default: all cores), started with ``spawn``;
+* ``scheduler="tcp://host:port"``: the Dask distributed scheduler there
+  (``pip install snakeocp[dask]``). Give each worker one thread
+  (``--nthreads 1``): a worker process evaluates one point at a time.
+
+At most ``2 * workers`` points are in flight, so an interrupted sweep loses at
+most those.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+from urllib.parse import urlparse
+
+from .evaluate import evaluate_point
+from .spec import SweepSpec
+from .store import SweepStore
+
+__all__ = ["run_sweep", "SweepRun", "check_scheduler", "SweepError"]
+
+
+class SweepError(RuntimeError):
+    """The sweep machinery (not a point) failed; finished points are kept on disk."""
+
+
+@dataclass
+class SweepRun:
+    """What :func:`run_sweep` did.
+
+    Attributes:
+        path: the result file.
+        n_points: points of the sweep.
+        reused: points found in the file (not recomputed).
+        computed: points computed in this call.
+        failed: points recorded as failed (in the whole file).
+        wall_time: seconds this call took.
+        simulated_time: simulated seconds of the points computed in this call.
+        executor: ``"serial"``, ``"processes"`` or ``"dask"``.
+        workers: number of workers used.
+        dataset: the labelled results (:func:`~snakeocp.sweeps.store.results_dataset`).
+    """
+
+    path: Path
+    n_points: int
+    reused: int
+    computed: int
+    failed: int
+    wall_time: float
+    simulated_time: float
+    executor: str
+    workers: int
+    dataset: object
+
+
+def check_scheduler(address: str, timeout: float = 3.0) -> tuple[str, int]:
+    """Raise ValueError unless a TCP connection to ``address`` opens within ``timeout``."""
+    text = str(address).strip()
+    parsed = urlparse(text if "://" in text else f"tcp://{text}")
+    if parsed.scheme not in ("tcp", "tls") or not parsed.hostname or parsed.port is None:
+        raise ValueError(f"scheduler address must look like tcp://HOST:PORT, got {address!r}")
+    try:
+        with socket.create_connection((parsed.hostname, parsed.port), timeout=timeout):
+            pass
+    except OSError as err:
+        raise ValueError(f"the Dask scheduler at {address!r} is unreachable "
+                         f"(no connection within {timeout:g} s: {err})") from None
+    return parsed.hostname, parsed.port
+
+
+def run_sweep(spec: SweepSpec, path, *, workers: int | None = None,
+              scheduler: str | None = None, connect_timeout: float = 3.0,
+              progress: Callable[[float, float], None] | None = None) -> SweepRun:
+    """Evaluate every point of ``spec`` not yet in ``path``; return what was done.
+
+    Args:
+        spec: the sweep (validated on construction).
+        path: the JSON-lines result file; an existing file of the same sweep is
+            resumed.
+        workers: local worker processes (default: all cores; 1: this process).
+            With ``scheduler``, ignored (the cluster decides).
+        scheduler: address of a Dask distributed scheduler.
+        connect_timeout: seconds to wait for the scheduler before giving up.
+        progress: ``progress(done, total)`` after each point of this call.
+    """
+    if not isinstance(spec, SweepSpec):
+        raise TypeError("spec must be a SweepSpec")
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers
+                                or workers < 1):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if scheduler is not None:
+        check_scheduler(scheduler, connect_timeout)
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ValueError("a scheduler address needs Dask: pip install "
+                             "'snakeocp[dask]'") from None
+    store = SweepStore(path, spec)
+    todo = store.pending()
+    reused = spec.n_points - len(todo)
+    wall0 = time.perf_counter()
+    sim = [0.0]
+    done = [0]
+
+    def record(result):
+        store.append(result)
+        sim[0] += result.get("simulated_time", 0.0) or 0.0
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], len(todo))
+
+    if scheduler is not None:
+        executor, n_workers = "dask", _run_dask(spec, todo, record, scheduler,
+                                                connect_timeout)
+    else:
+        n_workers = int(workers) if workers else (os.cpu_count() or 1)
+        n_workers = max(1, min(n_workers, len(todo))) if todo else n_workers
+        if n_workers == 1 or len(todo) <= 1:
+            executor, n_workers = "serial", 1
+            for i in todo:
+                record(evaluate_point(spec.settings(i)))
+        else:
+            executor = "processes"
+            _run_processes(spec, todo, record, n_workers)
+    ds = store.dataset()
+    failed = sum(1 for r in store.records.values() if r.get("status") != "ok")
+    return SweepRun(path=Path(path), n_points=spec.n_points, reused=reused,
+                    computed=done[0], failed=failed,
+                    wall_time=time.perf_counter() - wall0, simulated_time=sim[0],
+                    executor=executor, workers=n_workers, dataset=ds)
+
+
+def _warm_worker() -> None:
+    """Process initializer: import the model code once, before the first point."""
+    from . import evaluate  # noqa: F401
+
+
+def _run_processes(spec, todo, record, n_workers) -> None:
+    import multiprocessing as mp
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = mp.get_context("spawn")
+    queue = iter(todo)
+    inflight = {}
+    ex = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
+                             initializer=_warm_worker)
+    try:
+        def submit_next():
+            i = next(queue, None)
+            if i is not None:
+                inflight[ex.submit(evaluate_point, spec.settings(i))] = i
+
+        for _ in range(2 * n_workers):
+            submit_next()
+        while inflight:
+            finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+            for fut in finished:
+                i = inflight.pop(fut)
+                try:
+                    result = fut.result()
+                except BrokenProcessPool as err:
+                    raise SweepError(f"a worker process died while evaluating point {i} "
+                                     f"({err}); the finished points are saved, run the "
+                                     "sweep again to resume") from None
+                record(result)
+                submit_next()
+    finally:
+        for fut in inflight:
+            fut.cancel()
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_dask(spec, todo, record, address, timeout) -> int:
+    from distributed import Client, as_completed
+
+    try:
+        client = Client(address, timeout=timeout)
+    except (OSError, TimeoutError) as err:
+        raise ValueError(f"could not connect to the Dask scheduler at {address!r}: "
+                         f"{err}") from None
+    try:
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        queue = iter(todo)
+        tag = spec.fingerprint()
+        ac = as_completed()
+
+        def submit_next():
+            i = next(queue, None)
+            if i is not None:
+                ac.add(client.submit(evaluate_point, spec.settings(i), pure=False,
+                                     key=f"snakeocp-sweep-{tag}-{i}-{time.time_ns()}"))
+
+        for _ in range(2 * n_workers):
+            submit_next()
+        for fut in ac:
+            try:
+                result = fut.result()
+            except Exception as err:
+                raise SweepError(f"the Dask cluster failed a task ({type(err).__name__}: "
+                                 f"{err}); the finished points are saved, run the sweep "
+                                 "again to resume") from None
+            record(result)
+            submit_next()
+        return n_workers
+    finally:
+        client.close()

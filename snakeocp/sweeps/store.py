@@ -1,0 +1,192 @@
+"""The incremental, labelled result file of a sweep (JSON lines).
+
+Layout: the first line is a header ``{"snakeocp_sweep": 1, "fingerprint": ...,
+"spec": {...}}``; every further line is one finished point ``{"index": i,
+"point": {swept values}, "status": "ok" | "failed", "reason": ..., <metrics>,
+"simulated_time": s, "wall_time": s}``. Lines are appended in the order points
+finish, flushed and fsync-ed one by one, so a sweep killed at any moment loses
+at most the points that were running. Opening the file again resumes: the
+header must match the spec (else a clear error), a half-written last line is
+dropped, and only the points without a line are computed.
+
+Non-finite numbers are written as ``null`` (JSON has no NaN) and read back as
+NaN. :func:`results_dataset` turns the records into a labelled
+:class:`xarray.Dataset` whose dimensions are the grid axes (and ``sample`` for
+random parameters).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .evaluate import METRIC_UNITS, METRICS
+from .spec import SweepSpec
+
+__all__ = ["SweepStore", "results_dataset", "read_sweep"]
+
+FORMAT_VERSION = 1
+
+
+def _clean(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, (np.floating,)):
+        return _clean(float(v))
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.bool_,)):
+        return bool(v)
+    return v
+
+
+class SweepStore:
+    """Append-only record of the finished points of one sweep.
+
+    Args:
+        path: the JSON-lines file; created with its header when missing.
+        spec: the sweep; an existing file must hold the same sweep.
+    """
+
+    def __init__(self, path, spec: SweepSpec):
+        self.path = Path(path)
+        self.spec = spec
+        self.records: dict[int, dict] = {}
+        if self.path.exists() and self.path.stat().st_size > 0:
+            self._load()
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            header = {"snakeocp_sweep": FORMAT_VERSION, "fingerprint": spec.fingerprint(),
+                      "n_points": spec.n_points, "spec": spec.to_dict()}
+            with self.path.open("w") as fh:
+                fh.write(json.dumps(header) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+
+    def _load(self) -> None:
+        raw = self.path.read_bytes()
+        lines = raw.split(b"\n")
+        # everything after the last newline is a half-written line: drop it
+        complete, tail = lines[:-1], lines[-1]
+        if not complete:
+            raise ValueError(f"{self.path} is not a snakeocp sweep file (no header line)")
+        try:
+            header = json.loads(complete[0])
+        except json.JSONDecodeError:
+            raise ValueError(f"{self.path} is not a snakeocp sweep file") from None
+        if not isinstance(header, dict) or "snakeocp_sweep" not in header:
+            raise ValueError(f"{self.path} is not a snakeocp sweep file")
+        if header["fingerprint"] != self.spec.fingerprint():
+            raise ValueError(
+                f"{self.path} holds a different sweep (fingerprint {header['fingerprint']}, "
+                f"this one {self.spec.fingerprint()}); give another output file to start "
+                "a new sweep, or the same settings to resume this one")
+        for k, line in enumerate(complete[1:], start=2):
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                raise ValueError(f"{self.path}, line {k}: not a JSON record; the file is "
+                                 "damaged") from None
+            i = int(rec["index"])
+            expected = self.spec.point(i)
+            if rec["point"] != expected:
+                raise ValueError(f"{self.path}, line {k}: point {i} holds {rec['point']} "
+                                 f"but the sweep defines {expected}")
+            self.records[i] = rec
+        if tail:
+            with self.path.open("r+b") as fh:
+                fh.truncate(len(raw) - len(tail))
+
+    @property
+    def done(self) -> set[int]:
+        return set(self.records)
+
+    def pending(self) -> list[int]:
+        return [i for i in range(self.spec.n_points) if i not in self.records]
+
+    def append(self, result: dict) -> dict:
+        """Record one evaluated point (from :func:`evaluate_point`)."""
+        i = int(result["index"])
+        rec = {"index": i, "point": self.spec.point(i)}
+        rec.update({k: _clean(v) for k, v in result.items() if k != "index"})
+        with self.path.open("a") as fh:
+            fh.write(json.dumps(rec) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        self.records[i] = rec
+        return rec
+
+    def dataset(self):
+        return results_dataset(self.spec, self.records.values())
+
+
+def read_sweep(path):
+    """``(spec, records)`` of a sweep file, tolerating a half-written last line."""
+    path = Path(path)
+    with path.open() as fh:
+        first = fh.readline()
+    try:
+        header = json.loads(first)
+        spec = SweepSpec.from_dict(header["spec"])
+    except (json.JSONDecodeError, KeyError, TypeError):
+        raise ValueError(f"{path} is not a snakeocp sweep file") from None
+    records = {}
+    for line in path.read_bytes().split(b"\n")[1:-1]:   # the last piece may be half-written
+        if line.strip():
+            rec = json.loads(line)
+            records[int(rec["index"])] = rec
+    return spec, records
+
+
+def results_dataset(spec: SweepSpec, records):
+    """A labelled :class:`xarray.Dataset` of the records.
+
+    Dimensions: the grid axes (coordinates: their values) and ``sample`` (with
+    the random parameters as coordinates along it). Data: every metric, plus
+    ``status`` ("ok", "failed", or "" for points not computed yet), ``reason``,
+    ``simulated_time`` and ``wall_time``. Attributes: the spec as JSON and the
+    units.
+    """
+    import xarray as xr
+
+    shape = spec.shape
+    dims = list(spec.grid) + (["sample"] if spec.random else [])
+    data = {k: np.full(shape, np.nan) for k in METRICS if k != "steady_state"}
+    data["steady_state"] = np.zeros(shape, dtype=bool)
+    data["simulated_time"] = np.full(shape, np.nan)
+    data["wall_time"] = np.full(shape, np.nan)
+    status = np.full(shape, "", dtype=object)
+    reason = np.full(shape, "", dtype=object)
+    for rec in records:
+        idx = np.unravel_index(int(rec["index"]), shape)
+        for k in data:
+            v = rec.get(k)
+            data[k][idx] = (bool(v) if k == "steady_state" else
+                            (np.nan if v is None else float(v)))
+        status[idx] = rec.get("status", "")
+        reason[idx] = rec.get("reason", "") or ""
+    coords = {name: (name, np.asarray(vals)) for name, vals in spec.grid.items()}
+    if spec.random:
+        coords["sample"] = ("sample", np.arange(spec.samples))
+        for name in spec.random:
+            coords[name] = ("sample", np.asarray(spec.values_of(name)))
+    ds = xr.Dataset({k: (dims, v) for k, v in data.items()}, coords=coords)
+    ds["status"] = (dims, status.astype(str))
+    ds["reason"] = (dims, reason.astype(str))
+    for k, unit in METRIC_UNITS.items():
+        ds[k].attrs["units"] = unit
+    ds["simulated_time"].attrs["units"] = "s"
+    ds["wall_time"].attrs["units"] = "s"
+    for name in spec.swept:
+        ds[name].attrs["units"] = spec.unit(name)
+    ds.attrs.update(model=spec.model, pattern=spec.pattern,
+                    spec=json.dumps(spec.to_dict()), fingerprint=spec.fingerprint(),
+                    n_points=spec.n_points, n_done=len(list(ds.status.values.ravel()[
+                        ds.status.values.ravel() != ""])))
+    return ds
