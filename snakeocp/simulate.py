@@ -121,11 +121,57 @@ def _build_integrator(model: Model, kind: str, solver: str, grid: tuple[float, .
     elif solver == "cvodes":
         xdot = closed_loop_functions(model, kind)["xdot"](t, x, g, p)
         dae = {"x": x, "p": P, "t": tau, "ode": seg[1] * xdot}
+        # CVODES's default Newton convergence test (0.1 of the local error
+        # weight) leaves a nonlinear-solver error that, accumulated over the
+        # paper's 200 s runs, reaches 1e-5 m at rtol = 1e-8; 0.01 removes it.
+        opts["nonlin_conv_coeff"] = 0.01
     else:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     F = ca.integrator(f"{model.name.replace('-', '_')}_{solver}", solver, dae, 0.0, list(grid), opts)
     model._cache[key] = F
     return F
+
+
+_FAILURE_WORDS = {
+    "TOO_MUCH_WORK": "it took more than max_steps = {max_steps} steps within one output "
+                     "interval (the motion may be too fast or stiff for the tolerances; "
+                     "raise max_steps or loosen rtol/atol)",
+    "ERR_FAIL": "the local error test failed repeatedly and the step size collapsed "
+                "(a singular mass matrix, a blow-up or a discontinuity?)",
+    "CONV_FAIL": "the Newton iteration of the implicit solver failed to converge repeatedly",
+    "TOO_CLOSE": "the output interval is too short for the integrator",
+    "IC_FAIL": "no consistent initial accelerations and actuator values could be found",
+    "LSETUP_FAIL": "the linear solver could not factorise the iteration matrix",
+}
+
+
+def _explain(err: Exception, max_steps: int) -> str:
+    text = str(err)
+    for code, words in _FAILURE_WORDS.items():
+        if code in text:
+            return words.format(max_steps=max_steps)
+    return text.strip().splitlines()[-1]
+
+
+def _step_until_failure(model, controller, solver, rtol, atol, max_steps, p, g, x, ta, pts,
+                        times, states, fns, first_error):
+    """Integrate output interval by output interval until the integrator fails."""
+    F1 = _build_integrator(model, controller.kind, solver, (1.0,), rtol, atol, max_steps)
+    t_prev = ta
+    for t_next in pts:
+        args = {"x0": x, "p": np.concatenate([p, g, [t_prev, t_next - t_prev]])}
+        if solver == "idas":
+            vdot0, u0 = (np.array(a).ravel() for a in fns["vdot_u"](t_prev, x, g, p))
+            args["z0"] = (np.concatenate([vdot0, u0]) if controller.kind == "acceleration"
+                          else vdot0)
+        try:
+            x = np.array(F1(**args)["xf"]).ravel()
+        except RuntimeError as err:
+            return x, (t_prev, t_next), _explain(err, max_steps)
+        times.append(t_next)
+        states.append(x.copy())
+        t_prev = t_next
+    return x, (t_prev, t_prev), _explain(first_error, max_steps)
 
 
 def _validate_timepts(timepts) -> np.ndarray:
@@ -198,10 +244,13 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
         try:
             res = F(**args)
         except RuntimeError as err:
-            reached = times[-1]
-            status = (f"integrator {solver} failed after t = {reached:g} s, in the segment "
-                      f"[{ta:g}, {tb:g}] s (phi_0 = {phi0:g}): "
-                      f"{str(err).strip().splitlines()[-1]}")
+            # redo the segment one output interval at a time, keeping every sample
+            # reached before the failure
+            x, reached, why = _step_until_failure(model, controller, solver, rtol, atol,
+                                                  max_steps, p, g, x, ta, pts, times, states,
+                                                  fns, err)
+            status = (f"integrator {solver} failed between t = {reached[0]:g} s and "
+                      f"t = {reached[1]:g} s (offset phi_0 = {phi0:g}): {why}")
             break
         xs = np.array(res["xf"]).T
         keep = np.isin(pts, t_all)

@@ -1,0 +1,112 @@
+"""Bad input gets an error that names the parameter and the allowed range."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from snakeocp import ComplexParams, ControlOrientedParams, make_model
+from snakeocp.gaits import Gait, JointPD, OffsetSchedule
+from snakeocp.simulate import SimulationError, simulate
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(n_links=1), r"n_links must be in \[2, 100\]"),
+    (dict(n_links=2.5), "n_links must be an integer"),
+    (dict(mass=0.0), "mass must be > 0 kg"),
+    (dict(half_length=-0.1), "half_length must be > 0 m"),
+    (dict(c_n=-1.0), "c_n must be >= 0"),
+    (dict(mu_n=float("nan")), "mu_n must be a finite number"),
+    (dict(lambda_2=float("inf")), "lambda_2 must be a finite number"),
+])
+def test_complex_params_rejected(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ComplexParams(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(link_length=0.0), "link_length must be > 0 m"),
+    (dict(lambda_1=-0.5), "lambda_1 must be >= 0"),
+    (dict(n_links=0), r"n_links must be in \[2, 100\]"),
+])
+def test_control_oriented_params_rejected(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ControlOrientedParams(**kwargs)
+
+
+def test_no_propulsion_warning():
+    with pytest.warns(UserWarning, match="c_n = 0.2 <= c_t = 0.45"):
+        ControlOrientedParams(c_n=0.2)
+
+
+def test_unknown_model_and_gait():
+    with pytest.raises(ValueError, match="model must be 'complex' or 'control-oriented'"):
+        make_model("snake")
+    with pytest.raises(ValueError, match="pattern must be one of"):
+        Gait("crawl")
+    with pytest.raises(ValueError, match="frequency"):
+        Gait("lateral", 0.3, -1.0)
+    with pytest.raises(ValueError, match="overlap"):
+        OffsetSchedule(((0, 10, 0.1), (5, 20, 0.2)))
+    with pytest.raises(ValueError, match="controller kind"):
+        JointPD(kind="force")
+
+
+def test_bad_simulation_arguments():
+    model = make_model("control-oriented", ControlOrientedParams.paper(4))
+    gait = Gait("lateral", 0.05)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        simulate(model, gait, timepts=[0, 2, 1])
+    with pytest.raises(ValueError, match="x0 must have 12 entries"):
+        simulate(model, gait, timepts=[0, 1], x0=np.zeros(3))
+    with pytest.raises(ValueError, match=r"rtol must be in \(0, 1\)"):
+        simulate(model, gait, timepts=[0, 1], rtol=0)
+    with pytest.raises(ValueError, match="solver must be one of"):
+        simulate(model, gait, timepts=[0, 1], solver="rk4")
+
+
+def test_solver_failure_says_when_and_keeps_the_trajectory():
+    model = make_model("complex", ComplexParams.paper(4))
+    gait = Gait("lateral", math.radians(30), offset=OffsetSchedule(((2.0, 4.0, 0.1),)))
+    # fine samples first, then a long interval that needs more than 100 steps
+    timepts = np.r_[np.linspace(0, 0.5, 11), 5.0, 10.0]
+    with pytest.raises(SimulationError) as info:
+        simulate(model, gait, timepts=timepts, max_steps=100)
+    err = info.value
+    assert "failed between t = 2 s and t = 4 s" in str(err)
+    assert "more than max_steps = 100 steps" in str(err)
+    tr = err.trajectory
+    assert tr is not None and not tr.success
+    assert tr.t[-1] == pytest.approx(0.5)
+    assert tr.x.shape == (tr.t.size, model.n_x)
+    # the same run, asked not to raise, returns that trajectory
+    tr2 = simulate(model, gait, timepts=timepts, max_steps=100, raise_on_failure=False)
+    assert tr2.status == tr.status
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "snakeocp", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_cli_simulate_json():
+    r = _cli("simulate", "--model", "complex", "--scenario", "fig5", "--t-final", "45",
+             "--rtol", "1e-6", "--atol", "1e-6", "--json")
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data["final_time"] == 45.0
+    assert len(data["final_position"]) == 2
+    assert data["velocity_window"] == [20.0, 40.0]
+    assert 0.1 < data["mean_forward_velocity"] < 0.25
+    assert "final_heading_deg" in data and "solver_stats" in data
+    assert data["solver_stats"]["nsteps"] > 0
+
+
+def test_cli_bad_input_is_a_clear_error():
+    r = _cli("simulate", "--model", "complex", "--links", "1", "--t-final", "1", "--json")
+    assert r.returncode == 2
+    assert "n_links must be in [2, 100]" in r.stderr
+    assert r.stdout == ""
