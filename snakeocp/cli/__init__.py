@@ -4,7 +4,8 @@ Each sub-command lives in its own module in this package and exposes
 ``register(subparsers)``; :data:`COMMANDS` lists them. Conventions: ``--json``
 prints exactly one JSON object on stdout in SI units (keys ending in ``_deg``
 are degrees); human-readable output and progress go to stderr. Bad input exits
-with status 2 and a message naming the parameter.
+with status 2 and a message naming the parameter. Every command accepts
+``--config FILE.toml`` (see :mod:`snakeocp.cli._config`).
 """
 
 from __future__ import annotations
@@ -13,10 +14,12 @@ import argparse
 import importlib
 import sys
 
+from ._config import ConfigError, add_config_option, parse_command, write_settings
+
 __all__ = ["main", "COMMANDS"]
 
 #: sub-command modules, in the order ``--help`` lists them
-COMMANDS = ["simulate", "reproduce"]
+COMMANDS = ["simulate", "reproduce", "animate"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,14 +29,30 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         importlib.import_module(f"snakeocp.cli.{name.replace('-', '_')}").register(sub)
+    for sub_parser in sub.choices.values():     # every command reads scenario files
+        add_config_option(sub_parser)
+    parser._snakeocp_sub = sub
     return parser
 
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    choices = parser._snakeocp_sub.choices
+    if not argv or argv[0] not in choices:
+        parser.parse_args(argv)                 # prints help or the usage error
+        return 2
+    command, rest = argv[0], argv[1:]
     try:
-        return int(args.func(args) or 0)
+        args, resolved = parse_command(choices[command], command, rest)
+    except ConfigError as err:
+        print(f"snakeocp {command}: error: {err}", file=sys.stderr)
+        return 2
+    try:
+        status = int(args.func(args) or 0)
+        for path in write_settings(args, resolved, rest):
+            print(f"wrote {path}", file=sys.stderr)
+        return status
     except (ValueError, FileNotFoundError) as err:
         print(f"snakeocp {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -1,0 +1,107 @@
+"""``snakeocp animate``: a GIF (or MP4) of a swimming robot, one model or both."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ._common import Progress, add_json_flag, emit_json, info
+from .simulate import add_gait_arguments, resolve_run
+
+#: gait options whose unit depends on the model (rad or m): not allowed with --both
+_MODEL_UNIT_OPTIONS = ("alpha", "alpha_deg", "offset")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "animate", help="animate a simulated robot (GIF, or MP4 where ffmpeg exists)",
+        description="Simulate a gait or a paper scenario and animate the robot to scale: "
+                    "links, head (link N, orange dot), CM trace and time. With --both the "
+                    "complex and the control-oriented model are shown side by side.")
+    add_gait_arguments(p)
+    for action in p._actions:               # --model is not needed with --both
+        if action.dest == "model":
+            action.required = False
+            action.help = "which model to simulate (required unless --both)"
+    p.add_argument("--both", action="store_true",
+                   help="simulate both models (use with --scenario) and show them side by side")
+    p.add_argument("--out", default="out/animation.gif", metavar="FILE",
+                   help="animation file, .gif or .mp4 (default out/animation.gif)")
+    p.add_argument("--fps", type=float, default=15.0, help="frames per second (default 15)")
+    p.add_argument("--speedup", type=float, default=10.0,
+                   help="simulated seconds per second of animation (default 10)")
+    p.add_argument("--t-start", type=float, help="first simulated time shown [s] (default 0)")
+    p.add_argument("--t-end", type=float, help="last simulated time shown [s] (default t_final)")
+    p.add_argument("--view", type=float, default=3.0,
+                   help="side of the square view that follows the CM [m] (default 3; "
+                        "0 shows the whole path)")
+    p.add_argument("--dpi", type=int, default=80, help="resolution of the frames (default 80)")
+    p.add_argument("--snapshot", type=float, action="append", metavar="T",
+                   help="also save the frame nearest to time T [s] as PNG next to --out; "
+                        "repeatable")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def _simulate(args, model_name):
+    from ..simulate import simulate
+
+    args.model = model_name
+    model, gait, ctrl, timepts, params, _, _ = resolve_run(args)
+    prog = Progress(f"simulate {model.name}", enabled=True)
+    traj = simulate(model, gait, ctrl, timepts=timepts, params=params, solver=args.solver,
+                    rtol=args.rtol, atol=args.atol, progress=prog, raise_on_failure=False)
+    if not traj.success:
+        info(f"warning: {traj.status}; animating what was computed")
+    return traj
+
+
+def run(args) -> int:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..animation import animate, save_animation
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".gif", ".mp4"):
+        raise ValueError(f"--out must end in .gif or .mp4, got {args.out!r}")
+    if args.both:
+        clash = [f"--{k.replace('_', '-')}" for k in _MODEL_UNIT_OPTIONS
+                 if getattr(args, k) is not None]
+        if clash:
+            raise ValueError(f"{', '.join(clash)} are in model units (rad or m) and cannot "
+                             f"be shared by both models; use --scenario with --both")
+        if args.model is not None:
+            info("note: --both given, ignoring --model")
+        models = ["complex", "control-oriented"]
+    elif args.model is None:
+        raise ValueError("give --model (complex or control-oriented) or --both")
+    else:
+        models = [args.model]
+    if args.view < 0:
+        raise ValueError(f"--view must be >= 0 m, got {args.view}")
+    trajs = [_simulate(args, m) for m in models]
+    title = f"scenario {args.scenario}" if args.scenario else ""
+    fig, anim = animate(trajs, fps=args.fps, speedup=args.speedup, t_start=args.t_start,
+                        t_end=args.t_end, view=args.view or None, title=title, dpi=args.dpi)
+    n = len(anim.frame_times)
+    snaps = []
+    for ts in args.snapshot or []:
+        k = int(abs(anim.frame_times - ts).argmin())
+        path = out.with_name(f"{out.stem}_t{anim.frame_times[k]:07.2f}.png")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        anim.update_frame(k)
+        fig.savefig(path)
+        snaps.append(str(path))
+        info(f"wrote {path}")
+    save_animation(fig, anim, out, fps=args.fps, progress=Progress(f"write {out.name}"))
+    plt.close(fig)
+    info(f"wrote {out} ({n} frames, {n / args.fps:.1f} s at {args.fps:g} frames/s, "
+         f"t = {anim.frame_times[0]:g}-{anim.frame_times[-1]:g} s)")
+    if args.json:
+        emit_json({"output_file": str(out), "frames": n, "fps": args.fps,
+                   "speedup": args.speedup, "duration": n / args.fps,
+                   "t_start": float(anim.frame_times[0]), "t_end": float(anim.frame_times[-1]),
+                   "models": models, "snapshots": snaps,
+                   "status": {t.model: t.status for t in trajs}})
+    return 0 if all(t.success for t in trajs) else 1

@@ -1,0 +1,117 @@
+"""Animation: links drawn to scale, head first, frame count of the written GIF."""
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+from snakeocp.animation import (animate, can_write, draw_frame, frame_indices, head_position,
+                                link_segments, save_animation)
+from snakeocp.gaits import Gait
+from snakeocp.models import make_model
+from snakeocp.scenarios import PAPER_AMPLITUDE
+from snakeocp.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def short_runs():
+    """Both models, straight lateral undulation at the paper's gait, 0-12 s."""
+    out = {}
+    for name in ("complex", "control-oriented"):
+        gait = Gait("lateral", PAPER_AMPLITUDE[name], math.radians(120), math.radians(40))
+        out[name] = simulate(make_model(name, None), gait, timepts=np.arange(0, 12.01, 0.1),
+                             rtol=1e-6, atol=1e-6)
+    return out
+
+
+def test_complex_links_have_length_2l_and_meet_at_the_joints(short_runs):
+    tr = short_runs["complex"]
+    seg = link_segments(tr)
+    l = tr.params[list(tr.param_names).index("half_length")]
+    assert np.allclose(np.linalg.norm(seg[:, :, 1] - seg[:, :, 0], axis=-1), 2 * l)
+    # the head end of link i is the tail end of link i+1 (revolute joints)
+    assert np.max(np.abs(seg[:, 1:, 0] - seg[:, :-1, 1])) < 1e-9
+    # the drawn links' centroid is the model's CM (equal masses)
+    assert np.allclose(seg.mean(axis=(1, 2)), tr.cm_position, atol=1e-9)
+
+
+def test_control_oriented_links_are_full_length_along_the_heading(short_runs):
+    tr = short_runs["control-oriented"]
+    seg = link_segments(tr)
+    L = tr.params[list(tr.param_names).index("link_length")]
+    d = seg[:, :, 1] - seg[:, :, 0]
+    assert np.allclose(np.linalg.norm(d, axis=-1), L)
+    ang = np.arctan2(d[..., 1], d[..., 0])
+    assert np.allclose(ang, tr.heading[:, None], atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["complex", "control-oriented"])
+def test_the_robot_swims_head_first(short_runs, name):
+    tr = short_runs[name]
+    ahead = head_position(tr) - tr.cm_position
+    m = tr.t > 4.0                          # past the start-up transient
+    cos = (np.sum(ahead[m] * tr.cm_velocity[m], axis=1) /
+           np.linalg.norm(ahead[m], axis=1) / np.linalg.norm(tr.cm_velocity[m], axis=1))
+    assert np.all(cos > 0.9)
+
+
+def test_frame_indices_spacing_and_errors():
+    t = np.arange(0, 10.001, 0.05)
+    idx = frame_indices(t, fps=10, speedup=5, t_start=2, t_end=6)
+    assert np.allclose(t[idx], np.arange(2, 6.001, 0.5))
+    with pytest.raises(ValueError, match="fps"):
+        frame_indices(t, fps=0, speedup=1)
+    with pytest.raises(ValueError, match="t_start and t_end"):
+        frame_indices(t, fps=10, speedup=1, t_start=5, t_end=20)
+
+
+def test_gif_written_with_the_expected_number_of_frames(short_runs, tmp_path):
+    from PIL import Image
+    import matplotlib.pyplot as plt
+
+    trajs = [short_runs["complex"], short_runs["control-oriented"]]
+    fig, anim = animate(trajs, fps=5, speedup=2.0, t_start=0.0, t_end=6.0, dpi=40)
+    assert len(anim.frame_times) == 16                    # 6 s / (2/5 s) + 1
+    path = save_animation(fig, anim, tmp_path / "run.gif", fps=5)
+    plt.close(fig)
+    with Image.open(path) as im:
+        assert im.n_frames == 16
+        assert im.info["duration"] == pytest.approx(200, abs=1)     # ms per frame
+
+
+def test_unsupported_formats_say_why(short_runs, tmp_path):
+    import matplotlib.pyplot as plt
+
+    fig, anim = animate(short_runs["complex"], fps=5, speedup=5, t_end=2.0, dpi=30)
+    draw_frame(fig, anim, 0, tmp_path / "first.png")
+    assert (tmp_path / "first.png").stat().st_size > 0
+    with pytest.raises(ValueError, match=r"\.gif"):
+        save_animation(fig, anim, tmp_path / "run.avi")
+    if shutil.which("ffmpeg") is None:
+        assert not can_write(".mp4")
+        with pytest.raises(ValueError, match="ffmpeg"):
+            save_animation(fig, anim, tmp_path / "run.mp4")
+    plt.close(fig)
+
+
+def test_animate_command_writes_gif_json_and_settings(tmp_path, capsys):
+    from snakeocp.cli import main
+
+    out = tmp_path / "a.gif"
+    rc = main(["animate", "--model", "complex", "--t-final", "3", "--dt", "0.1",
+               "--fps", "4", "--speedup", "1", "--dpi", "30", "--out", str(out),
+               "--rtol", "1e-6", "--atol", "1e-6", "--json"])
+    assert rc == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["frames"] == 13 and out.exists()
+    assert (tmp_path / "a.gif.settings.toml").exists()
+
+
+def test_animate_both_refuses_model_unit_options(capsys):
+    from snakeocp.cli import main
+
+    rc = main(["animate", "--both", "--scenario", "fig5", "--alpha", "0.3"])
+    assert rc == 2
+    assert "--alpha" in capsys.readouterr().err
