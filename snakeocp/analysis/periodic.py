@@ -1,0 +1,427 @@
+"""Periodic steady states of a gait: Newton shooting and Floquet multipliers.
+
+Under a gait of period ``T = 2 pi/omega`` the closed loop is T-periodic in time.
+Position and heading are cyclic coordinates (no force depends on them), so the
+steady state is a *relative* periodic orbit: body shape and body-frame
+velocities repeat every period while the robot moves on by a displacement and
+possibly turns by a heading change. The orbit is found on the reduced state
+``r`` that leaves position and heading out:
+
+* complex model: ``r = [phi (N-1), theta_dot (N), v_body (2)]`` with
+  ``v_body = R(-theta_bar) p_dot`` the CM velocity in the frame of the mean link
+  angle ``theta_bar`` (the heading);
+* control-oriented model: ``r = [phi, v_phi, v_theta, v_t, v_n]`` (its
+  velocities are already in the body frame; theta, p_x, p_y are dropped).
+
+A full state is ``x = g(psi, p) . lift(r)``; in the coordinates ``(r, psi, p)``
+the period map is ``r' = P(r)``, ``psi' = psi + dpsi(r)``,
+``p' = p + R(psi) dp(r)``. Its Jacobian (the monodromy matrix) is computed
+from the integrator's forward sensitivities; it is block lower triangular, so
+its eigenvalues (Floquet multipliers) are those of ``dP/dr`` plus three
+*trivial* multipliers equal to one, from heading, p_x and p_y.
+
+Newton shooting solves ``P(r) - r = 0`` with ``dP/dr - I`` as the Jacobian.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..gaits import N_GAIT_PARAMS, Gait, JointPD, gait_parameter_vector
+from ..models.base import Model
+from ..simulate import closed_loop_functions, simulate
+
+__all__ = ["PeriodicOrbit", "ShootingError", "find_periodic_orbit", "reduced_names",
+           "reduce_state", "lift_state", "period_map", "monodromy_finite_difference",
+           "floquet_multipliers"]
+
+
+class ShootingError(RuntimeError):
+    """Newton shooting did not converge; carries the residual history."""
+
+    def __init__(self, message: str, history: list[float], last_state: np.ndarray | None):
+        super().__init__(message)
+        self.history = list(history)
+        self.last_residual = history[-1] if history else float("nan")
+        self.last_state = last_state
+
+
+# ---------------------------------------------------------------------------
+# reduced coordinates
+
+def reduced_names(model: Model) -> list[str]:
+    n = model.n_links
+    if model.name == "complex":
+        return ([f"phi{i + 1}" for i in range(n - 1)]
+                + [f"theta{i + 1}_dot" for i in range(n)] + ["v_body_x", "v_body_y"])
+    return ([f"phi{i + 1}" for i in range(n - 1)] + [f"v_phi{i + 1}" for i in range(n - 1)]
+            + ["v_theta", "v_t", "v_n"])
+
+
+def _rot(psi, v):
+    c, s = ca.cos(psi), ca.sin(psi)
+    return ca.vertcat(c * v[0] - s * v[1], s * v[0] + c * v[1])
+
+
+def reduce_state(model: Model, x):
+    """``x -> (r, psi, p)``; works on CasADi symbols and numbers."""
+    n = model.n_links
+    if model.name == "complex":
+        th, pos = x[:n], x[n:n + 2]
+        thd, pd = x[n + 2:2 * n + 2], x[2 * n + 2:2 * n + 4]
+        psi = ca.sum1(th) / n
+        phi = th[1:] - th[:-1]
+        r = ca.vertcat(phi, thd, _rot(-psi, pd))
+        return r, psi, pos
+    m = n - 1
+    r = ca.vertcat(x[:m], x[m + 3:])
+    return r, x[m], x[m + 1:m + 3]
+
+
+def lift_state(model: Model, r, psi=0.0, pos=(0.0, 0.0)):
+    """``(r, psi, p) -> x = g(psi, p) . lift(r)``; inverse of :func:`reduce_state`."""
+    n = model.n_links
+    pos = ca.vertcat(pos[0], pos[1])
+    if model.name == "complex":
+        phi, thd, w = r[:n - 1], r[n - 1:2 * n - 1], r[2 * n - 1:2 * n + 1]
+        cum = ca.vertcat(0, ca.cumsum(phi))
+        th = cum - ca.sum1(cum) / n + psi
+        return ca.vertcat(th, pos, thd, _rot(psi, w))
+    m = n - 1
+    return ca.vertcat(r[:m], psi, pos, r[m:])
+
+
+def _numeric(v) -> np.ndarray:
+    return np.array(ca.DM(v)).ravel()
+
+
+# ---------------------------------------------------------------------------
+# the period map and its sensitivities
+
+def _period_functions(model: Model, kind: str, tol: float):
+    """CasADi Functions of ``(y = [r; psi; p], P = [p; g], z0)``: the period map
+    and its Jacobian from forward sensitivities (cached on the model)."""
+    key = ("period_map", kind, tol)
+    if key in model._cache:
+        return model._cache[key]
+    n, nq = model.n_links, model.n_q
+    tau = ca.SX.sym("tau")
+    x = ca.SX.sym("x", model.n_x)
+    ng = N_GAIT_PARAMS + n - 1
+    P = ca.SX.sym("P", model.n_p + ng)
+    p, g = P[:model.n_p], P[model.n_p:]
+    T = 2 * ca.pi / g[1]
+    t = tau * T
+    S = ca.DM(model.joint_selector)
+    fns = closed_loop_functions(model, kind)
+    if kind == "acceleration":
+        z = ca.SX.sym("z", nq + n - 1)
+        vdot, u = z[:nq], z[nq:]
+        alg = ca.vertcat(model.residual(x, vdot, u, p), S @ vdot - fns["ubar"](t, x, g, p))
+    else:
+        z = ca.SX.sym("z", nq)
+        vdot = z
+        alg = model.residual(x, vdot, fns["u"](t, x, g, p), p)
+    dae = {"x": x, "z": z, "p": P, "t": tau,
+           "ode": T * ca.vertcat(model.kinematics(x, p), vdot), "alg": alg}
+    opts = {"abstol": tol, "reltol": tol, "max_num_steps": 200000,
+            "calc_ic": True, "suppress_algebraic": True}
+    F = ca.integrator(f"period_{model.name.replace('-', '_')}", "idas", dae, 0.0, 1.0, opts)
+
+    n_r = model.n_x - 3
+    y = ca.MX.sym("y", model.n_x)
+    Pm = ca.MX.sym("P", model.n_p + ng)
+    z0 = ca.MX.sym("z0", z.shape[0])
+    x0 = lift_state(model, y[:n_r], y[n_r], y[n_r + 1:n_r + 3])
+    xf = F(x0=x0, z0=z0, p=Pm)["xf"]
+    rT, psiT, posT = reduce_state(model, xf)
+    yT = ca.vertcat(rT, psiT, posT)
+    fmap = ca.Function("period_map", [y, Pm, z0], [yT], ["y", "P", "z0"], ["yT"])
+    fjac = ca.Function("period_map_jac", [y, Pm, z0], [yT, ca.jacobian(yT, y)],
+                       ["y", "P", "z0"], ["yT", "J"])
+    out = {"map": fmap, "jac": fjac, "vdot_u": fns["vdot_u"]}
+    model._cache[key] = out
+    return out
+
+
+def _z0(model, fns, kind, x0, g, p):
+    vdot, u = (np.array(a).ravel() for a in fns["vdot_u"](0.0, x0, g, p))
+    return np.concatenate([vdot, u]) if kind == "acceleration" else vdot
+
+
+def period_map(model: Model, gait: Gait, controller: JointPD, y, params=None, *,
+               tol: float = 1e-11, jacobian: bool = False):
+    """One period of the closed loop in the coordinates ``y = [r; psi; p_x; p_y]``.
+
+    Returns ``y(T)`` and, with ``jacobian=True``, also the monodromy matrix
+    ``d y(T) / d y(0)`` from IDAS forward sensitivities.
+    """
+    p = model.params_vector(params)
+    g = gait_parameter_vector(gait, controller, model.n_links, float(gait.offset.base))
+    fn = _period_functions(model, controller.kind, tol)
+    y = np.asarray(y, dtype=float).ravel()
+    n_r = model.n_x - 3
+    x0 = _numeric(lift_state(model, y[:n_r], y[n_r], y[n_r + 1:]))
+    z0 = _z0(model, fn, controller.kind, x0, g, p)
+    P = np.concatenate([p, g])
+    if jacobian:
+        yT, J = fn["jac"](y, P, z0)
+        return _numeric(yT), np.array(J)
+    return _numeric(fn["map"](y, P, z0))
+
+
+def monodromy_finite_difference(model, gait, controller, y, params=None, *,
+                                tol: float = 1e-12, step: float = 1e-5) -> np.ndarray:
+    """Central finite-difference monodromy matrix (for checking the sensitivities)."""
+    y = np.asarray(y, dtype=float).ravel()
+    J = np.empty((y.size, y.size))
+    for j in range(y.size):
+        e = np.zeros_like(y)
+        e[j] = step
+        J[:, j] = (period_map(model, gait, controller, y + e, params, tol=tol)
+                   - period_map(model, gait, controller, y - e, params, tol=tol)) / (2 * step)
+    return J
+
+
+# ---------------------------------------------------------------------------
+# Floquet multipliers
+
+def _labels_basis(model: Model):
+    """Linear map from r to (shape block, yaw, surge, sway) coordinates."""
+    n = model.n_links
+    n_r = model.n_x - 3
+    if model.name == "complex":
+        Tm = np.zeros((n_r, n_r))
+        Tm[:n - 1, :n - 1] = np.eye(n - 1)                          # phi
+        Dd = np.diff(np.eye(n), axis=0)                             # phi_dot = diff(theta_dot)
+        Tm[n - 1:2 * n - 2, n - 1:2 * n - 1] = Dd
+        Tm[2 * n - 2, n - 1:2 * n - 1] = 1.0 / n                   # mean angular velocity
+        Tm[2 * n - 1:, 2 * n - 1:] = np.eye(2)                      # v_body
+        return Tm, 2 * (n - 1), {2 * n - 2: "yaw", 2 * n - 1: "surge", 2 * n: "sway"}
+    m = n - 1
+    return np.eye(n_r), 2 * m, {2 * m: "yaw", 2 * m + 1: "surge", 2 * m + 2: "sway"}
+
+
+def floquet_multipliers(model: Model, monodromy: np.ndarray, controller: JointPD,
+                        period: float) -> list[dict]:
+    """Multipliers of the monodromy matrix in ``(r, psi, p)`` coordinates, labelled.
+
+    The last three coordinates are cyclic (heading, p_x, p_y); the matrix is block
+    lower triangular, so the multipliers split into those of the reduced block
+    and the three trivial ones (the diagonal of the cyclic block, 1 in exact
+    arithmetic). Each nontrivial multiplier is labelled by its eigenvector:
+    ``joint`` (the PD tracking error, predicted exactly as
+    ``exp(s T)`` with ``s^2 + k_d s + k_p = 0``), or ``yaw``, ``surge``, ``sway``
+    (the body's rigid-motion velocities, damped by the fluid).
+    """
+    n_r = model.n_x - 3
+    Jr = monodromy[:n_r, :n_r]
+    Jc = monodromy[n_r:, n_r:]
+    w, V = np.linalg.eig(Jr)
+    Tm, n_shape, names = _labels_basis(model)
+    rows = []
+    for k in np.argsort(-np.abs(w)):
+        vec = Tm @ V[:, k]
+        vec = vec / np.linalg.norm(vec)
+        shape_w = np.linalg.norm(vec[:n_shape])
+        if shape_w > 1e-6:
+            label = "joint"
+        else:
+            label = names[n_shape + int(np.argmax(np.abs(vec[n_shape:])))]
+        rows.append({"real": float(w[k].real), "imag": float(w[k].imag),
+                     "modulus": float(abs(w[k])), "trivial": False, "mode": label})
+    for k, name in enumerate(("heading", "p_x", "p_y")):
+        lam = Jc[k, k]
+        rows.append({"real": float(lam), "imag": 0.0, "modulus": float(abs(lam)),
+                     "trivial": True, "mode": name})
+    return rows
+
+
+# ---------------------------------------------------------------------------
+# the orbit
+
+@dataclass
+class PeriodicOrbit:
+    """A (relative) periodic orbit of a gait and what was measured on it.
+
+    Attributes:
+        model: model name.
+        gait, controller: the gait and the joint controller.
+        period: T = 2 pi / omega [s].
+        reduced_state: r at t = 0 (names in ``reduced_names``).
+        initial_state: the full state x(0) = lift(r) with heading 0 at the origin.
+        residual_history: ``||P(r_k) - r_k||_inf`` per Newton iterate.
+        monodromy: d(r, psi, p)(T) / d(r, psi, p)(0) at the orbit, from sensitivities.
+        floquet: list of dicts (real, imag, modulus, trivial, mode).
+        mean_forward_velocity: time average of the model's forward velocity [m/s].
+        displacement_per_period: CM displacement over one period, body frame at t=0 [m].
+        heading_change_per_period: [rad].
+        symmetry_residual: max |d r(T) / d(psi, p)|, zero in exact arithmetic.
+    """
+
+    model: str
+    gait: Gait
+    controller: JointPD
+    period: float
+    reduced_names: list
+    reduced_state: np.ndarray
+    initial_state: np.ndarray
+    residual_history: list
+    monodromy: np.ndarray
+    floquet: list
+    mean_forward_velocity: float
+    displacement_per_period: np.ndarray
+    heading_change_per_period: float
+    symmetry_residual: float
+    params: np.ndarray = field(repr=False, default=None)
+    model_object: Model = field(repr=False, default=None)
+
+    @property
+    def turning_rate(self) -> float:
+        """Mean rate of heading change [rad/s]."""
+        return self.heading_change_per_period / self.period
+
+    @property
+    def stable(self) -> bool:
+        return all(f["modulus"] < 1.0 for f in self.floquet if not f["trivial"])
+
+    def surge_multiplier(self) -> dict:
+        return max((f for f in self.floquet if f["mode"] == "surge"),
+                   key=lambda f: f["modulus"])
+
+    @property
+    def forward_velocity_settling_rate(self) -> float:
+        """Rate [1/s] at which forward velocity settles: -ln|lambda_surge| / T."""
+        return -math.log(self.surge_multiplier()["modulus"]) / self.period
+
+    def to_dict(self) -> dict:
+        return {"model": self.model, "gait": self.gait.to_dict(),
+                "controller": {"kp": self.controller.kp, "kd": self.controller.kd,
+                               "kind": self.controller.kind},
+                "period": self.period,
+                "mean_forward_velocity": self.mean_forward_velocity,
+                "displacement_per_period": self.displacement_per_period.tolist(),
+                "heading_change_per_period": self.heading_change_per_period,
+                "turning_rate": self.turning_rate,
+                "floquet_multipliers": self.floquet,
+                "forward_velocity_settling_rate": self.forward_velocity_settling_rate,
+                "stable": self.stable,
+                "newton_residual_history": self.residual_history,
+                "newton_iterations": len(self.residual_history) - 1,
+                "symmetry_residual": self.symmetry_residual,
+                "reduced_state": dict(zip(self.reduced_names, self.reduced_state.tolist()))}
+
+    def resimulate(self, periods: int = 20, *, rtol: float = 1e-11, atol: float = 1e-11):
+        """Simulate from the orbit with :func:`snakeocp.simulate.simulate` (an
+        integrator independent of the shooting one); returns the reduced state at
+        each period end, shape (periods + 1, n_r)."""
+        model = self.model_object
+        traj = simulate(model, self.gait, self.controller,
+                        timepts=self.period * np.arange(periods + 1), x0=self.initial_state,
+                        params=self.params, rtol=rtol, atol=atol)
+        return np.array([_numeric(reduce_state(model, ca.DM(x))[0]) for x in traj.x])
+
+
+def _validate(model: Model, gait: Gait, controller: JointPD):
+    if gait.offset.intervals:
+        raise ValueError("the gait's offset must be constant for a periodic orbit "
+                         f"(got switching intervals {gait.offset.intervals})")
+    if gait.amplitude == 0.0:
+        raise ValueError("amplitude (alpha) must be non-zero: with alpha = 0 the joints are "
+                         "held straight and the robot comes to rest, so the gait has no "
+                         "swimming steady state (see analyse_straight for the rest state)")
+    if controller.kp <= 0 or controller.kd <= 0:
+        raise ValueError(f"kp and kd must be > 0 for the joints to settle onto the gait "
+                         f"(got kp = {controller.kp}, kd = {controller.kd}); "
+                         "without damping there is no isolated periodic orbit")
+
+
+def find_periodic_orbit(model: Model, gait: Gait, controller: JointPD | None = None,
+                        params=None, *, initial=None, warmup_periods: int = 0,
+                        tol: float = 1e-9, max_iter: int = 15,
+                        integrator_tol: float = 1e-11, samples: int = 200,
+                        verbose=None) -> PeriodicOrbit:
+    """Find the periodic steady state of ``gait`` by Newton shooting.
+
+    Args:
+        model, gait, controller: the closed loop (default controller: (41) with
+            k_p = 200, k_d = 50). The gait's offset must be constant.
+        params: coefficients (None: the model's preset).
+        initial: initial guess for the reduced state (default: rest, zero).
+        warmup_periods: simulate this many periods from the guess first.
+        tol: stop when ``||P(r) - r||_inf < tol``.
+        max_iter: Newton iterations before giving up (:class:`ShootingError`).
+        integrator_tol: IDAS relative and absolute tolerance.
+        samples: points per period for the mean forward velocity.
+        verbose: called with ``(iteration, residual)`` after each evaluation.
+    """
+    controller = controller or JointPD()
+    _validate(model, gait, controller)
+    for name, val in (("tol", tol), ("integrator_tol", integrator_tol)):
+        if not (0 < val < 1):
+            raise ValueError(f"{name} must be in (0, 1), got {val!r}")
+    if int(max_iter) < 1:
+        raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
+    p = model.params_vector(params)
+    n_r = model.n_x - 3
+    r = np.zeros(n_r) if initial is None else np.asarray(initial, dtype=float).ravel()
+    if r.size != n_r:
+        raise ValueError(f"initial must have {n_r} entries {reduced_names(model)}, got {r.size}")
+    T = gait.period
+
+    def evaluate(rv, jac):
+        return period_map(model, gait, controller, np.concatenate([rv, [0, 0, 0]]), p,
+                          tol=integrator_tol, jacobian=jac)
+
+    try:
+        for _ in range(int(warmup_periods)):
+            r = evaluate(r, False)[:n_r]
+        history: list[float] = []
+        J = None
+        for it in range(int(max_iter) + 1):
+            yT, J = evaluate(r, True)
+            res = yT[:n_r] - r
+            history.append(float(np.max(np.abs(res))))
+            if verbose is not None:
+                verbose(it, history[-1])
+            if not np.all(np.isfinite(res)):
+                raise ShootingError("the period map returned non-finite values", history, r)
+            if history[-1] < tol:
+                break
+            if it == int(max_iter):
+                raise ShootingError(
+                    f"Newton shooting did not converge in {max_iter} iterations: last "
+                    f"residual ||P(r) - r||_inf = {history[-1]:.3e} (tolerance {tol:.1e}); "
+                    f"residuals per step: " + ", ".join(f"{h:.2e}" for h in history),
+                    history, r)
+            try:
+                r = r - np.linalg.solve(J[:n_r, :n_r] - np.eye(n_r), res)
+            except np.linalg.LinAlgError:
+                raise ShootingError(
+                    f"the shooting Jacobian dP/dr - I is singular (a Floquet multiplier "
+                    f"equals one) at residual {history[-1]:.3e}", history, r) from None
+    except RuntimeError as err:
+        if isinstance(err, ShootingError):
+            raise
+        hist = locals().get("history", [])
+        raise ShootingError(f"the integrator failed during shooting: "
+                            f"{str(err).strip().splitlines()[-1]}; last residual "
+                            f"{hist[-1] if hist else float('nan'):.3e}", hist, r) from err
+
+    x0 = _numeric(lift_state(model, r))
+    floq = floquet_multipliers(model, J, controller, T)
+    traj = simulate(model, gait, controller, timepts=np.linspace(0.0, T, samples + 1),
+                    x0=x0, params=p, rtol=integrator_tol, atol=integrator_tol)
+    mean_u = float(np.mean(traj.forward_velocity[:-1]))
+    return PeriodicOrbit(
+        model=model.name, gait=gait, controller=controller, period=T,
+        reduced_names=reduced_names(model), reduced_state=r, initial_state=x0,
+        residual_history=history, monodromy=J, floquet=floq,
+        mean_forward_velocity=mean_u, displacement_per_period=yT[n_r + 1:],
+        heading_change_per_period=float(yT[n_r]),
+        symmetry_residual=float(np.max(np.abs(J[:n_r, n_r:]))), params=p,
+        model_object=model)
