@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_comparison", "MODEL_STYLE", "apply_style"]
+__all__ = ["plot_comparison", "MODEL_STYLE", "apply_style", "plot_joints", "plot_power",
+           "plot_head_trace", "axes_without_units", "JOINT_UNIT", "model_style"]
+
+#: how joint coordinates are shown: (scale from the model's unit, axis unit)
+JOINT_UNIT = {"complex": (180.0 / np.pi, "deg"), "control-oriented": (1.0, "m")}
 
 MODEL_STYLE = {
     "complex": {"color": "tab:blue", "linestyle": "-", "label": "complex model"},
@@ -14,16 +18,144 @@ MODEL_STYLE = {
 
 
 def apply_style() -> None:
+    """The one style of every snakeocp figure (studies, notebooks, animations)."""
     import matplotlib as mpl
     mpl.rcParams.update({"figure.dpi": 100, "axes.grid": True, "grid.alpha": 0.3,
-                         "font.size": 9, "axes.titlesize": 10, "legend.fontsize": 8})
+                         "font.size": 9, "axes.titlesize": 10, "legend.fontsize": 8,
+                         "savefig.dpi": 120, "savefig.bbox": "tight",
+                         "axes.spines.top": False, "axes.spines.right": False})
+
+
+def model_style(model: str, i: int = 0) -> dict:
+    """Line style of a model (colour, dash, label) as every figure draws it."""
+    st = dict(MODEL_STYLE.get(model, {"label": model}))
+    st.setdefault("color", f"C{i + 2}")
+    return st
+
+
+def axes_without_units(fig) -> list[str]:
+    """Titles (or positions) of the axes of ``fig`` whose x or y label has no unit.
+
+    A unit is written in square brackets, ``"t [s]"``; a dimensionless quantity
+    as ``"[-]"``. Axes with nothing drawn (legend or colour-bar holders) are skipped.
+    """
+    import re
+
+    bad = []
+    for k, ax in enumerate(fig.axes):
+        if not (ax.lines or ax.collections or ax.images or ax.patches):
+            continue
+        for label in (ax.get_xlabel(), ax.get_ylabel()):
+            if not re.search(r"\[[^\]]+\]", label):
+                bad.append(ax.get_title() or f"axes {k}")
+                break
+    return bad
 
 
 def _style(traj, i):
-    st = dict(MODEL_STYLE.get(traj.model, {"label": traj.model}))
-    if "color" not in st:
-        st["color"] = f"C{i}"
-    return st
+    return model_style(traj.model, i)
+
+
+def _as_list(trajectories):
+    from .trajectory import Trajectory
+    return [trajectories] if isinstance(trajectories, Trajectory) else list(trajectories)
+
+
+def _reference(traj):
+    """The gait reference ``phi*`` of ``traj`` from its settings, or None."""
+    from .gaits import Gait, OffsetSchedule
+
+    g = traj.settings.get("gait")
+    if not g:
+        return None
+    off = g.get("offset", {})
+    gait = Gait(g["pattern"], g["amplitude"], g["frequency"], g["phase_shift"],
+                OffsetSchedule(tuple(tuple(iv) for iv in off.get("intervals", ())),
+                               off.get("base", 0.0)))
+    return gait.reference(traj.t, traj.joint_coordinates.shape[1] + 1)[0]
+
+
+def plot_joints(trajectories, joints=(1, 5, 9), reference: bool = True, t_range=None):
+    """Joint coordinates phi_i and their references, one row per trajectory.
+
+    Complex-model joints are shown in degrees, control-oriented ones in metres
+    (:data:`JOINT_UNIT`). ``joints`` are 1-based; ``t_range`` limits the time axis.
+    """
+    import matplotlib.pyplot as plt
+
+    apply_style()
+    trajs = _as_list(trajectories)
+    fig, axes = plt.subplots(len(trajs), 1, figsize=(8, 2.6 * len(trajs)), squeeze=False,
+                             sharex=True)
+    for ax, tr in zip(axes[:, 0], trajs):
+        n_j = tr.joint_coordinates.shape[1]
+        bad = [j for j in joints if not 1 <= j <= n_j]
+        if bad:
+            raise ValueError(f"joints must be in 1..{n_j} for this {n_j + 1}-link "
+                             f"trajectory, got {bad}")
+        scale, unit = JOINT_UNIT.get(tr.model, (1.0, "model unit"))
+        ref = _reference(tr) if reference else None
+        for k, j in enumerate(joints):
+            ax.plot(tr.t, scale * tr.joint_coordinates[:, j - 1], color=f"C{k}",
+                    label=f"$\\phi_{{{j}}}$")
+            if ref is not None:
+                ax.plot(tr.t, scale * ref[:, j - 1], color=f"C{k}", linestyle=":",
+                        linewidth=0.8)
+        ax.set(xlabel="t [s]", ylabel=f"joint coordinate [{unit}]", title=model_style(tr.model)["label"]
+               + (" (dotted: reference)" if ref is not None else ""))
+        ax.legend(loc="upper right", ncol=len(joints))
+        if t_range is not None:
+            ax.set_xlim(*t_range)
+    fig.tight_layout()
+    return fig
+
+
+def plot_power(trajectories, absolute: bool = True, t_range=None):
+    """Actuator power: ``sum_i u_i phidot_i`` and (``absolute``) ``sum_i |u_i phidot_i|`` [W]."""
+    import matplotlib.pyplot as plt
+
+    apply_style()
+    fig, ax = plt.subplots(figsize=(8, 3))
+    for i, tr in enumerate(_as_list(trajectories)):
+        st = _style(tr, i)
+        ax.plot(tr.t, tr.power, **{**st, "linewidth": 0.8})
+        if absolute:
+            ax.plot(tr.t, np.sum(np.abs(tr.u * tr.joint_velocities), axis=1),
+                    color=st["color"], linestyle=":", linewidth=0.8,
+                    label=st["label"] + ", $\\sum|u_i\\dot\\phi_i|$")
+    ax.set(xlabel="t [s]", ylabel="actuator power [W]", title="actuator power")
+    if t_range is not None:
+        ax.set_xlim(*t_range)
+    ax.legend(loc="best")
+    fig.tight_layout()
+    return fig
+
+
+def plot_head_trace(trajectory, title: str = ""):
+    """Fig. 2 layout: (a) head and CM paths, (b) average joint coordinate."""
+    import matplotlib.pyplot as plt
+
+    from .animation import head_position
+
+    apply_style()
+    tr = trajectory
+    scale, unit = JOINT_UNIT.get(tr.model, (1.0, "model unit"))
+    head = head_position(tr)
+    st = _style(tr, 0)
+    fig, (ax_p, ax_j) = plt.subplots(1, 2, figsize=(9, 3.6))
+    ax_p.plot(head[:, 0], head[:, 1], color=st["color"], linewidth=0.6, label="head")
+    ax_p.plot(tr.cm_position[:, 0], tr.cm_position[:, 1], color="k", linewidth=1.0,
+              label="CM")
+    ax_p.set(xlabel="x [m]", ylabel="y [m]", title="(a) head trace")
+    ax_p.set_aspect("equal", adjustable="datalim")
+    ax_p.legend(loc="best")
+    ax_j.plot(tr.t, scale * tr.joint_coordinates.mean(axis=1), color=st["color"])
+    ax_j.set(xlabel="t [s]", ylabel=f"average joint coordinate [{unit}]",
+             title="(b) average joint coordinate")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
 
 
 def plot_comparison(trajectories, title: str = "", labels=None):
