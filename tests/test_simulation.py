@@ -1,0 +1,102 @@
+"""The simulator: the PD loop, integrator reuse, trajectory layout and export."""
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from snakeocp import ComplexParams, ControlOrientedParams, make_model
+from snakeocp.gaits import Gait, JointPD, OffsetSchedule
+from snakeocp.simulate import simulate
+
+
+@pytest.mark.parametrize("name,alpha", [("complex", math.radians(20)),
+                                        ("control-oriented", 0.04)])
+def test_feedback_linearised_joint_error_follows_the_pd_ode(name, alpha):
+    """With eq. (41) on phi_ddot = ubar the joint error obeys e'' + k_d e' + k_p e = 0
+    exactly, whatever the fluid does; from rest e(0) = phi*(0), e'(0) = phi_dot*(0)."""
+    n = 5
+    model = make_model(name, ComplexParams.paper(n) if name == "complex"
+                       else ControlOrientedParams.paper(n))
+    kp, kd = 200.0, 50.0
+    gait = Gait("lateral", alpha, 2.0, 0.6)
+    t = np.linspace(0, 2, 201)
+    tr = simulate(model, gait, JointPD(kp, kd), timepts=t, rtol=1e-10, atol=1e-10)
+    ref, dref, _ = gait.reference(t, n)
+    err = ref - tr.joint_coordinates
+    # overdamped: roots r1, r2 of r^2 + kd r + kp
+    r1, r2 = np.roots([1.0, kd, kp])
+    e0, de0 = ref[0], dref[0]
+    c2 = (de0 - r1 * e0) / (r2 - r1)
+    c1 = e0 - c2
+    exact = c1 * np.exp(np.outer(t, np.ones(n - 1)) * r1) + c2 * np.exp(
+        np.outer(t, np.ones(n - 1)) * r2)
+    np.testing.assert_allclose(err, exact, atol=1e-7 * alpha)
+
+
+def test_torque_pd_tracks_the_gait_roughly():
+    model = make_model("complex", ComplexParams.paper(5))
+    gait = Gait("lateral", math.radians(20), 2.0, 0.6)
+    t = np.linspace(0, 20, 401)
+    tr = simulate(model, gait, JointPD(20.0, 5.0, "torque"), timepts=t, rtol=1e-7, atol=1e-7)
+    ref = gait.reference(t, 5)[0]
+    late = t > 10
+    rms = np.sqrt(np.mean((ref[late] - tr.joint_coordinates[late]) ** 2))
+    assert rms < 0.3 * gait.amplitude
+    # a stiffer gain tracks better
+    tr2 = simulate(model, gait, JointPD(200.0, 20.0, "torque"), timepts=t, rtol=1e-7,
+                   atol=1e-7)
+    rms2 = np.sqrt(np.mean((ref[late] - tr2.joint_coordinates[late]) ** 2))
+    assert rms2 < rms
+
+
+def test_integrator_is_built_once_and_reused():
+    model = make_model("control-oriented", ControlOrientedParams.paper(4))
+    t = np.linspace(0, 12, 121)
+    sched = OffsetSchedule(((4.0, 8.0, 0.01),))       # three 4 s segments, one grid
+    simulate(model, Gait("lateral", 0.03, offset=sched), timepts=t, rtol=1e-6, atol=1e-6)
+    n_cached = sum(1 for k in model._cache if k[0] == "integrator")
+    assert n_cached == 1
+    # other gait, offset and coefficients: still the same integrator
+    simulate(model, Gait("eel", 0.05, 1.5, 0.3, offset=OffsetSchedule(((4.0, 8.0, -0.02),))),
+             timepts=t, params=ControlOrientedParams.paper(4).replace(c_n=3.0), rtol=1e-6,
+             atol=1e-6)
+    assert sum(1 for k in model._cache if k[0] == "integrator") == n_cached
+
+
+def test_segments_restart_exactly_at_switches():
+    """A switch inside an output interval: the run restarts there, so the result is the
+    same as with the switch on the output grid."""
+    model = make_model("control-oriented", ControlOrientedParams.paper(4))
+    sched = OffsetSchedule(((3.03, 7.0, 0.02),))
+    a = simulate(model, Gait("lateral", 0.04, offset=sched), timepts=np.linspace(0, 10, 11),
+                 rtol=1e-10, atol=1e-10)
+    b = simulate(model, Gait("lateral", 0.04, offset=sched),
+                 timepts=np.sort(np.r_[np.linspace(0, 10, 11), 3.03]), rtol=1e-10, atol=1e-10)
+    keep = np.isin(b.t, a.t)
+    np.testing.assert_allclose(b.x[keep], a.x, atol=1e-8)
+
+
+def test_trajectory_layout_and_export(tmp_path):
+    model = make_model("complex", ComplexParams.paper(4))
+    tr = simulate(model, Gait("lateral", 0.3), timepts=np.linspace(0, 3, 31), rtol=1e-6,
+                  atol=1e-6)
+    k = tr.t.size
+    assert tr.x.shape == (k, model.n_x)
+    assert tr.u.shape == (k, 3) and tr.link_x.shape == (k, 4)
+    assert tr.cm_position.shape == (k, 2) and tr.power.shape == (k,)
+    np.testing.assert_allclose(tr.power, np.sum(tr.u * tr.joint_velocities, axis=1))
+    np.testing.assert_allclose(tr.heading, tr.link_angles.mean(axis=1))
+    # joint coordinates are link angle differences, phi_i = theta_{i+1} - theta_i
+    np.testing.assert_allclose(tr.joint_coordinates, np.diff(tr.link_angles, axis=1))
+    csv_path = tr.to_csv(tmp_path / "run.csv")
+    header = csv_path.read_text().splitlines()[0].split(",")
+    assert header[:2] == ["t", "theta1"] and "power" in header
+    data = np.loadtxt(csv_path, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(data[:, 0], tr.t)
+    nc = tr.to_netcdf(tmp_path / "run.nc")
+    ds = xr.open_dataset(nc, engine="scipy")
+    np.testing.assert_allclose(ds["x"].values, tr.x)
+    assert ds["cm_position"].attrs["units"] == "m"
+    assert ds.attrs["model"] == "complex"
