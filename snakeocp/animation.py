@@ -228,6 +228,7 @@ def save_animation(fig, anim, path, *, fps: float = 20.0, progress=None) -> Path
 
     ``progress(done, total)`` is called after each frame.
     """
+    import matplotlib as mpl
     from matplotlib import animation
 
     path = Path(path)
@@ -241,6 +242,14 @@ def save_animation(fig, anim, path, *, fps: float = 20.0, progress=None) -> Path
     writer = (animation.PillowWriter(fps=fps) if suffix == ".gif"
               else animation.FFMpegWriter(fps=fps, codec="h264"))
     path.parent.mkdir(parents=True, exist_ok=True)
-    cb = (lambda i, n: progress(i + 1, n)) if progress else None
-    anim.save(str(path), writer=writer, progress_callback=cb)
+    n = len(anim.frame_times)
+    # one draw per frame (FuncAnimation.save draws each frame two or three times),
+    # at the figure's own size: a tight bounding box would change it between frames
+    with mpl.rc_context({"savefig.bbox": None}):
+        with writer.saving(fig, str(path), dpi=fig.dpi):
+            for i in range(n):
+                anim.update_frame(i)
+                writer.grab_frame()
+                if progress is not None:
+                    progress(i + 1, n)
     return path
