@@ -1,0 +1,244 @@
+"""``snakeocp sweep``: gait and coefficient sweeps, on local cores or a Dask cluster.
+
+Examples::
+
+    snakeocp sweep --model complex --grid alpha_deg=10:40:7 --grid omega_deg=60:180:5 \\
+        --periods 20 --out lateral.jsonl --netcdf lateral.nc \\
+        --heatmap mean_forward_velocity:alpha:omega=speed.png --pareto pareto.png
+    snakeocp sweep --model control-oriented --random c_n=3:7 --random mu_n=0.2:0.6 \\
+        --samples 200 --seed 1 --out mc.jsonl --scheduler tcp://10.0.0.5:8786
+
+Grid values: ``NAME=v1,v2,...`` or ``NAME=START:STOP:COUNT`` (COUNT evenly
+spaced values, both ends included). Random ranges: ``NAME=LOW:HIGH``. Names
+ending in ``_deg`` (``alpha_deg``, ``omega_deg``, ``beta_deg``, ``offset_deg``)
+take degrees (``alpha_deg`` and ``offset_deg`` only for the complex model); the
+results are in SI units. Running the same command again resumes the sweep.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._common import Progress, add_json_flag, emit_json, info
+
+_DEG = ("alpha", "omega", "beta", "offset")
+
+
+def _split_assignment(text: str, option: str):
+    if "=" not in text:
+        raise ValueError(f"{option} must be NAME=VALUES, got {text!r}")
+    name, values = text.split("=", 1)
+    return name.strip(), values.strip()
+
+
+def _number(text: str, option: str, name: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{option} {name}: {text!r} is not a number") from None
+
+
+def _convert_name(name: str, model: str):
+    """(SI name, factor) for a possibly ``_deg`` suffixed name."""
+    if name.endswith("_deg"):
+        base = name[:-4]
+        if base not in _DEG:
+            raise ValueError(f"{name}: only {', '.join(d + '_deg' for d in _DEG)} take "
+                             "degrees")
+        if base in ("alpha", "offset") and model != "complex":
+            raise ValueError(f"{name}: the control-oriented model's {base} is a length "
+                             "in m; give it as " + base)
+        return base, math.pi / 180.0
+    return name, 1.0
+
+
+def parse_grid(texts, model: str) -> dict:
+    grid = {}
+    for text in texts or []:
+        name, values = _split_assignment(text, "--grid")
+        name, factor = _convert_name(name, model)
+        if values == "":
+            raise ValueError(f"--grid {name}: the grid is empty, give at least one value")
+        if ":" in values:
+            parts = values.split(":")
+            if len(parts) != 3:
+                raise ValueError(f"--grid {name}: use START:STOP:COUNT, got {values!r}")
+            a, b = (_number(z, "--grid", name) for z in parts[:2])
+            count = _number(parts[2], "--grid", name)
+            if count != int(count) or count < 1:
+                raise ValueError(f"--grid {name}: COUNT must be an integer >= 1, got "
+                                 f"{parts[2]!r}")
+            vals = np.linspace(a, b, int(count)).tolist()
+        else:
+            vals = [_number(z, "--grid", name) for z in values.split(",") if z.strip()]
+        if name in grid:
+            raise ValueError(f"--grid {name} given twice")
+        grid[name] = [v * factor for v in vals] if factor != 1.0 else vals
+    return grid
+
+
+def parse_random(texts, model: str) -> dict:
+    rnd = {}
+    for text in texts or []:
+        name, values = _split_assignment(text, "--random")
+        name, factor = _convert_name(name, model)
+        parts = values.split(":")
+        if len(parts) != 2:
+            raise ValueError(f"--random {name}: use LOW:HIGH, got {values!r}")
+        low, high = (_number(z, "--random", name) * factor for z in parts)
+        if name in rnd:
+            raise ValueError(f"--random {name} given twice")
+        rnd[name] = (low, high)
+    return rnd
+
+
+def parse_fixed(texts, model: str) -> dict:
+    out = {}
+    for text in texts or []:
+        name, value = _split_assignment(text, "--set")
+        name, factor = _convert_name(name, model)
+        out[name] = _number(value, "--set", name) * factor
+    return out
+
+
+def _plot_target(text: str, option: str):
+    if "=" not in text:
+        raise ValueError(f"{option} must be ...=FILE, got {text!r}")
+    spec, path = text.rsplit("=", 1)
+    return spec, path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sweep", help="sweep gaits and coefficients (local cores or Dask)",
+                       description=__doc__.split("\n\n")[0],
+                       epilog="Grid: NAME=v1,v2 or NAME=START:STOP:COUNT; random: "
+                              "NAME=LOW:HIGH; _deg names take degrees.")
+    p.add_argument("--model", required=True, choices=["complex", "control-oriented"])
+    p.add_argument("--pattern", choices=["lateral", "eel"], default="lateral")
+    p.add_argument("--grid", action="append", metavar="NAME=VALUES",
+                   help="grid axis (repeatable); names: alpha, omega, beta, offset, N "
+                        "(n_links), kp, kd, and the model's coefficients")
+    p.add_argument("--random", action="append", metavar="NAME=LOW:HIGH",
+                   help="uniformly sampled parameter (repeatable); needs --samples")
+    p.add_argument("--samples", type=int, default=0, help="number of random samples")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random samples")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="fix a parameter at VALUE instead of its default (repeatable)")
+    p.add_argument("--controller", choices=["acceleration", "torque"],
+                   default="acceleration")
+    p.add_argument("--quadratic-drag", action="store_true",
+                   help="complex model with [1]'s quadratic drag")
+    p.add_argument("--periods", type=float, default=20.0,
+                   help="gait periods simulated per point (default 20)")
+    p.add_argument("--average-periods", type=int, default=4,
+                   help="last periods the metrics average over (default 4)")
+    p.add_argument("--samples-per-period", type=int, default=40)
+    p.add_argument("--steady-tol", type=float, default=0.01,
+                   help="relative period-to-period change counted as steady (default 0.01)")
+    p.add_argument("--solver", choices=["idas", "cvodes"], default="idas")
+    p.add_argument("--rtol", type=float, default=1e-6)
+    p.add_argument("--atol", type=float, default=1e-6)
+    p.add_argument("--workers", type=int, help="local worker processes (default: all "
+                                               "cores; 1: in this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask scheduler address (tcp://HOST:PORT) instead of local processes")
+    p.add_argument("--connect-timeout", type=float, default=3.0,
+                   help="seconds to wait for the scheduler (default 3)")
+    p.add_argument("--out", required=True, metavar="FILE.jsonl",
+                   help="result file, written point by point; an existing one is resumed")
+    p.add_argument("--netcdf", metavar="FILE.nc", help="also write the labelled results")
+    p.add_argument("--heatmap", action="append", metavar="METRIC:X:Y=FILE",
+                   help="heat map of METRIC over swept X and Y (repeatable)")
+    p.add_argument("--pareto", metavar="FILE", help="speed-power scatter with Pareto front")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def build_spec(args):
+    from ..sweeps import SweepSpec
+
+    options = {"quadratic_drag": True} if args.quadratic_drag else {}
+    if args.quadratic_drag and args.model != "complex":
+        raise ValueError("--quadratic-drag applies to the complex model only")
+    if args.samples < 0:
+        raise ValueError(f"--samples must be >= 0, got {args.samples}")
+    return SweepSpec(model=args.model, pattern=args.pattern,
+                     grid=parse_grid(args.grid, args.model),
+                     random=parse_random(args.random, args.model), samples=args.samples,
+                     seed=args.seed, base=parse_fixed(args.set, args.model),
+                     periods=args.periods, average_periods=args.average_periods,
+                     samples_per_period=args.samples_per_period,
+                     steady_tol=args.steady_tol, controller=args.controller,
+                     options=options, rtol=args.rtol, atol=args.atol, solver=args.solver)
+
+
+def run(args) -> int:
+    from ..sweeps import run_sweep
+
+    spec = build_spec(args)
+    heatmaps = [_plot_target(h, "--heatmap") for h in args.heatmap or []]
+    for target, _ in heatmaps:
+        parts = target.split(":")
+        if len(parts) != 3:
+            raise ValueError(f"--heatmap must be METRIC:X:Y=FILE, got {target!r}")
+        from ..sweeps.plots import check_heatmap_axes
+        check_heatmap_axes(spec, *parts)
+    info(f"sweep of the {spec.model} model: {spec.n_points} points over "
+         f"{', '.join(spec.swept)}; results in {args.out}")
+    progress = Progress("sweep", enabled=not args.no_progress)
+    res = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                    connect_timeout=args.connect_timeout, progress=progress)
+    ds = res.dataset
+    if res.reused:
+        info(f"resumed: {res.reused} points were already in {args.out}")
+    summary = {"file": str(res.path), "model": spec.model, "n_points": res.n_points,
+               "reused": res.reused, "computed": res.computed, "failed": res.failed,
+               "steady": int(ds.steady_state.values.sum()),
+               "executor": res.executor, "workers": res.workers,
+               "wall_time": res.wall_time, "simulated_time": res.simulated_time,
+               "sim_seconds_per_wall_second": (res.simulated_time / res.wall_time
+                                               if res.computed else None),
+               "fingerprint": spec.fingerprint()}
+    ok = ds.status == "ok"
+    if bool(ok.any()):
+        v = ds.mean_forward_velocity.where(ok)
+        flat = int(np.nanargmax(v.values))
+        idx = np.unravel_index(flat, v.shape)
+        best = {d: ds[d].values[i].item() for d, i in zip(v.dims, idx)}
+        if spec.random:
+            for name in spec.random:
+                best[name] = float(ds[name].values[idx[-1]])
+            best.pop("sample", None)
+        summary["fastest_point"] = {"point": best,
+                                    "mean_forward_velocity": float(v.values[idx])}
+    failures = [str(r) for r in np.unique(ds.reason.values[ds.status.values == "failed"])]
+    if failures:
+        summary["failure_reasons"] = failures[:10]
+        info(f"{res.failed} points failed; first reason: {failures[0]}")
+    if args.netcdf:
+        ds.to_netcdf(args.netcdf, engine="scipy")
+        summary["netcdf"] = args.netcdf
+        info(f"wrote {args.netcdf}")
+    if heatmaps or args.pareto:
+        import matplotlib
+        matplotlib.use("Agg")
+        from ..sweeps import plots
+        for target, path in heatmaps:
+            metric, x, y = target.split(":")
+            fig = plots.heatmap(ds, metric, x, y).figure
+            fig.savefig(path, dpi=120, bbox_inches="tight")
+            info(f"wrote {path}")
+        if args.pareto:
+            fig = plots.speed_power_scatter(ds).figure
+            fig.savefig(args.pareto, dpi=120, bbox_inches="tight")
+            info(f"wrote {args.pareto}")
+    if args.json:
+        emit_json(summary)
+    else:
+        info(f"{res.computed} points computed, {res.reused} reused, {res.failed} failed, "
+             f"{summary['steady']} steady; {res.wall_time:.1f} s on {res.workers} "
+             f"{res.executor} worker(s)")
+    return 0

@@ -1,0 +1,151 @@
+"""Figures of sweep results: metric heat maps and the speed-power Pareto front.
+
+Both take the labelled dataset of :func:`~snakeocp.sweeps.results_dataset`
+(``run.dataset``, or ``xarray.open_dataset`` of the ``--netcdf`` file). Failed
+and pending points are left out (blank cells).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from .evaluate import METRIC_UNITS, METRICS
+
+__all__ = ["heatmap", "speed_power_scatter", "pareto_front", "check_heatmap_axes"]
+
+_LABELS = {"mean_forward_velocity": "mean forward velocity", "mean_power": "mean power",
+           "mean_absolute_power": "mean absolute power",
+           "cost_of_transport": "cost of transport", "turning_rate": "turning rate",
+           "steady_change": "period-to-period change", "steady_state": "steady state",
+           "max_abs_actuator": "max |actuator|"}
+
+
+def check_heatmap_axes(spec, metric: str, x: str, y: str) -> None:
+    """Raise ValueError unless ``metric`` is a metric and ``x``, ``y`` are swept."""
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}; metrics: {', '.join(METRICS)}")
+    for name in (x, y):
+        if name not in spec.swept:
+            raise ValueError(f"{name!r} is not swept; swept: {', '.join(spec.swept)}")
+    if x == y:
+        raise ValueError("the heat map needs two different parameters")
+
+
+def _label(ds, name):
+    unit = ds[name].attrs.get("units", "")
+    return f"{_LABELS.get(name, name)} [{unit}]" if unit else _LABELS.get(name, name)
+
+
+def _flat(ds, *names):
+    ok = (ds.status == "ok")
+    arrays = [ds[n].broadcast_like(ds.status) for n in names]
+    mask = ok.values.ravel()
+    return [np.asarray(a.values, dtype=float).ravel()[mask] for a in arrays]
+
+
+def heatmap(ds, metric: str, x: str, y: str, *, ax=None, bins: int = 12, cmap="viridis"):
+    """Heat map of ``metric`` over the swept parameters ``x`` and ``y``.
+
+    With both on the grid, each cell is one grid pair, the metric averaged over
+    every other swept dimension (the title says so). With a random parameter,
+    the samples are binned into ``bins x bins`` cells holding the mean.
+    Returns the axes.
+    """
+    import matplotlib.pyplot as plt
+
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}; metrics: {', '.join(METRICS)}")
+    spec = json.loads(ds.attrs["spec"])
+    swept = list(spec["grid"]) + list(spec["random"])
+    for name in (x, y):
+        if name not in swept:
+            raise ValueError(f"{name!r} is not swept; swept: {', '.join(swept)}")
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 4))
+    values = ds[metric].astype(float).where(ds.status == "ok")
+    note = ""
+    if x in ds.dims and y in ds.dims:
+        others = [d for d in values.dims if d not in (x, y)]
+        if others:
+            note = f" (mean over {', '.join(others)})"
+        grid = values.mean(dim=others) if others else values
+        grid = grid.transpose(y, x)
+        mesh = ax.pcolormesh(ds[x].values, ds[y].values, grid.values, cmap=cmap,
+                             shading="nearest")
+    else:
+        xv, yv, mv = _flat(ds, x, y, metric)
+        keep = np.isfinite(mv)
+        xv, yv, mv = xv[keep], yv[keep], mv[keep]
+        if mv.size == 0:
+            raise ValueError(f"no finished point has a finite {metric}")
+        xe = np.linspace(xv.min(), xv.max(), bins + 1) if np.ptp(xv) > 0 else \
+            np.array([xv[0] - 0.5, xv[0] + 0.5])
+        ye = np.linspace(yv.min(), yv.max(), bins + 1) if np.ptp(yv) > 0 else \
+            np.array([yv[0] - 0.5, yv[0] + 0.5])
+        total, _, _ = np.histogram2d(xv, yv, bins=[xe, ye], weights=mv)
+        count, _, _ = np.histogram2d(xv, yv, bins=[xe, ye])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(count > 0, total / count, np.nan)
+        mesh = ax.pcolormesh(xe, ye, mean.T, cmap=cmap)
+        note = f" (mean per bin, {mv.size} samples)"
+    cbar = ax.figure.colorbar(mesh, ax=ax)
+    cbar.set_label(f"{_LABELS.get(metric, metric)} [{METRIC_UNITS[metric]}]")
+    ax.set_xlabel(_label(ds, x))
+    ax.set_ylabel(_label(ds, y))
+    ax.set_title(f"{ds.attrs.get('model', '')} model{note}", fontsize=9)
+    return ax
+
+
+def pareto_front(speed, power) -> np.ndarray:
+    """Indices of the points no other point beats in both faster and cheaper.
+
+    A point is on the front when no other point has ``speed >=`` and ``power <=``
+    with at least one strict. Non-finite entries are never on it. The indices
+    are sorted by increasing power.
+    """
+    speed = np.asarray(speed, dtype=float).ravel()
+    power = np.asarray(power, dtype=float).ravel()
+    if speed.shape != power.shape:
+        raise ValueError("speed and power must have the same number of points")
+    idx = np.flatnonzero(np.isfinite(speed) & np.isfinite(power))
+    order = idx[np.lexsort((-speed[idx], power[idx]))]   # power up, then speed down
+    front, best = [], -np.inf
+    for i in order:
+        if speed[i] > best:
+            front.append(i)
+            best = speed[i]
+    return np.array(front, dtype=int)
+
+
+def speed_power_scatter(ds, *, speed: str = "mean_forward_velocity",
+                        power: str = "mean_absolute_power", color: str | None = None,
+                        ax=None):
+    """Scatter of mean power against mean forward velocity with the Pareto front.
+
+    ``color`` names a swept parameter or metric to colour the points by.
+    Returns the axes.
+    """
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 4))
+    names = [speed, power] + ([color] if color else [])
+    cols = _flat(ds, *names)
+    s, p = cols[0], cols[1]
+    if s.size == 0:
+        raise ValueError("no finished point to plot")
+    kw = {}
+    if color:
+        kw = {"c": cols[2], "cmap": "viridis"}
+    sc = ax.scatter(p, s, s=12, alpha=0.7, **kw, label="sweep points")
+    if color:
+        ax.figure.colorbar(sc, ax=ax).set_label(_label(ds, color))
+    front = pareto_front(s, p)
+    ax.plot(p[front], s[front], "-o", color="tab:red", ms=4, lw=1.2, label="Pareto front")
+    ax.set_xlabel(_label(ds, power))
+    ax.set_ylabel(_label(ds, speed))
+    ax.legend(loc="lower right")
+    ax.set_title(f"{ds.attrs.get('model', '')} model: speed against power", fontsize=9)
+    return ax
