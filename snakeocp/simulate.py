@@ -278,9 +278,8 @@ def _make_trajectory(model, gait, controller, t, x, p, stats, status, extra) -> 
     fns = closed_loop_functions(model, controller.kind)
     k = t.size
     umap = fns["u"].map(k)
-    phi0 = gait.offset(t)
-    G = np.stack([gait_parameter_vector(gait, controller, model.n_links, o) for o in phi0],
-                 axis=1)
+    G = np.tile(gait_parameter_vector(gait, controller, model.n_links, 0.0)[:, None], (1, k))
+    G[3] = gait.offset(t)                       # the phi_0 row, sample by sample
     u = np.array(umap(t[None, :], x.T, G, np.tile(p[:, None], (1, k)))).T
     out = model.evaluate_outputs(x, u, p)
     settings = {"model": model.name, "options": model.options, "gait": gait.to_dict(),
