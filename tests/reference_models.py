@@ -22,7 +22,8 @@ import casadi as ca
 import numpy as np
 
 
-def complex_accelerations(n, params, *, quadratic_drag=False, current=False):
+def complex_accelerations(n, params, *, quadratic_drag=False, current=False,
+                          added_mass="paper"):
     """Function (x, u) -> vdot of the complex model by d'Alembert's principle."""
     P = dict(zip(("m", "l", "J", "c_t", "c_n", "mu_n", "lam1", "lam2", "lam3",
                   "c_t2", "c_n2", "Vx", "Vy"), params))
@@ -60,6 +61,14 @@ def complex_accelerations(n, params, *, quadratic_drag=False, current=False):
             ft += -P["c_t2"] * vt * ca.fabs(vt)
             fn += -P["c_n2"] * vn * ca.fabs(vn)
         fn += -P["mu_n"] * thd[i] * ca.dot(t_hat, Vc)
+        torque = 0
+        if added_mass == "kirchhoff":
+            # Kirchhoff: F = -(d/dt p_A + omega x p_A), p_A = (0, mu_n v_n) in the link
+            # frame, with d/dt of the link-frame normal velocity = n.a - thd v_t (the
+            # n.a part sits in Ma below); Munk moment -mu_n v_t v_n
+            fn += P["mu_n"] * thd[i] * vt
+            ft += P["mu_n"] * thd[i] * vn
+            torque = -P["mu_n"] * vt * vn
         # added mass: -mu_n n (n . a), a = Ji qdd + bias_i
         Ma = P["m"] * ca.SX.eye(2) + P["mu_n"] * (n_hat @ n_hat.T)
         f_rest = ft * t_hat + fn * n_hat
@@ -68,7 +77,7 @@ def complex_accelerations(n, params, *, quadratic_drag=False, current=False):
         ei = ca.SX.zeros(n + 2)
         ei[i] = 1
         M += (P["J"] + P["lam1"]) * (ei @ ei.T)
-        rhs += ei * (-P["lam2"] * thd[i] - P["lam3"] * ca.fabs(thd[i]) * thd[i])
+        rhs += ei * (-P["lam2"] * thd[i] - P["lam3"] * ca.fabs(thd[i]) * thd[i] + torque)
     phi = theta[1:] - theta[:-1]
     rhs += ca.jacobian(phi, q).T @ u
     qdd = ca.solve(M, rhs)

@@ -14,15 +14,17 @@ def _random_complex_state(rng, n):
                            rng.normal(scale=2.0, size=n), rng.normal(size=2)])
 
 
+@pytest.mark.parametrize("added_mass", ["paper", "kirchhoff"])
 @pytest.mark.parametrize("quadratic_drag,current", [(False, False), (True, False),
                                                     (False, True), (True, True)])
-def test_complex_matches_dalembert_derivation(quadratic_drag, current):
+def test_complex_matches_dalembert_derivation(quadratic_drag, current, added_mass):
     rng = np.random.default_rng(1 + 2 * quadratic_drag + current)
     n = 6
     params = ComplexParams.from_geometry(n_links=n, current=(0.3, -0.2))
-    model = complex_model(params, quadratic_drag=quadratic_drag, current=current)
+    model = complex_model(params, quadratic_drag=quadratic_drag, current=current,
+                          added_mass=added_mass)
     ref = complex_accelerations(n, params.vector(), quadratic_drag=quadratic_drag,
-                                current=current)
+                                current=current, added_mass=added_mass)
     worst = 0.0
     for _ in range(100):
         x = _random_complex_state(rng, n)

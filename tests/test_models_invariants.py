@@ -92,7 +92,8 @@ def _energy_rate_terms(model, params):
     # the added-mass force of eq. (2a-c) lacks the Kirchhoff terms; it does work
     # -mu_n theta_dot v_t v_n on each link (docs/complex-model.md, section 5)
     gyro = -params.mu_n * ca.sum1(thd * vt * vn)
-    return ca.Function("rates", [x], [dE, -dissipation + gyro, ca.mmax(ca.fabs(thd))])
+    return ca.Function("rates", [x], [dE, -dissipation + gyro, ca.mmax(ca.fabs(thd)),
+                                      dE, -dissipation])
 
 
 def test_energy_balance_identity_with_fluid():
@@ -102,7 +103,7 @@ def test_energy_balance_identity_with_fluid():
     rng = np.random.default_rng(2)
     for _ in range(200):
         x = np.concatenate([rng.uniform(-1, 1, 8), rng.normal(scale=2, size=8)])
-        dE, balance, _ = (float(v) for v in rates(x))
+        dE, balance, _ = (float(v) for v in rates(x)[:3])
         assert abs(dE - balance) < 1e-10 * max(1.0, abs(dE))
 
 
@@ -118,7 +119,7 @@ def test_energy_never_increases_below_the_rate_bound():
     checked = 0
     for _ in range(3000):
         x = np.concatenate([rng.uniform(-1, 1, 8), rng.normal(scale=2.0, size=8)])
-        dE, _, thd_max = (float(v) for v in rates(x))
+        dE, _, thd_max = (float(v) for v in rates(x)[:3])
         if thd_max <= bound:
             checked += 1
             assert dE <= 1e-12
@@ -148,7 +149,7 @@ def test_paper_added_mass_can_inject_energy_at_high_rates():
     gains = []
     for _ in range(500):
         x = np.concatenate([rng.uniform(-1, 1, 8), rng.normal(scale=30.0, size=8)])
-        dE, balance, thd_max = (float(v) for v in rates(x))
+        dE, balance, thd_max = (float(v) for v in rates(x)[:3])
         if dE > 0:
             gains.append(thd_max)
     assert gains and min(gains) > 2 * math.sqrt(params.c_t * params.c_n) / params.mu_n
@@ -262,3 +263,19 @@ def test_positive_offset_turns_counter_clockwise(which, alpha):
         turn[sign] = tr.heading_change((12.0, 30.0))
     assert turn[+1] > math.radians(10)
     assert turn[-1] < -math.radians(10)
+
+
+
+def test_kirchhoff_added_mass_never_increases_energy():
+    """With the Kirchhoff added mass the fluid does no net work: dE/dt is exactly minus
+    the drag dissipation at every state, however fast."""
+    params = ComplexParams.paper(6)
+    model = complex_model(params, added_mass="kirchhoff")
+    rates = _energy_rate_terms(model, params)
+    rng = np.random.default_rng(6)
+    for scale in (1.0, 30.0):
+        for _ in range(300):
+            xs = np.concatenate([rng.uniform(-1, 1, 8), rng.normal(scale=scale, size=8)])
+            dE, minus_dissipation = (float(v) for v in rates(xs)[3:5])
+            assert dE == pytest.approx(minus_dissipation, rel=1e-9, abs=1e-12)
+            assert dE <= 1e-12 * max(1.0, abs(dE))

@@ -48,6 +48,13 @@ def add_gait_arguments(p) -> None:
     p.add_argument("--solver", choices=["idas", "cvodes"], default="idas")
     p.add_argument("--rtol", type=float, default=1e-8)
     p.add_argument("--atol", type=float, default=1e-8)
+    p.add_argument("--quadratic-drag", action="store_true",
+                   help="complex model: add [1]'s quadratic drag")
+    p.add_argument("--current", type=float, nargs=2, metavar=("VX", "VY"),
+                   help="complex model: constant current (V_x, V_y) [m/s]")
+    p.add_argument("--added-mass", choices=["paper", "kirchhoff"], default="paper",
+                   help="complex model: eq. (2a-c) as printed, or with the Kirchhoff "
+                        "gyroscopic force and Munk moment (energy-consistent)")
     p.add_argument("--params", metavar="FILE",
                    help="coefficient file (TOML or JSON) in place of the model's preset")
 
@@ -98,7 +105,16 @@ def resolve_run(args):
     else:
         params = (ComplexParams.paper(n) if args.model == "complex"
                   else ControlOrientedParams.paper(n))
-    model = make_model(args.model, params)
+    options = {}
+    if args.model == "complex":
+        options = dict(quadratic_drag=args.quadratic_drag, current=args.current is not None,
+                       added_mass=args.added_mass)
+        if args.current is not None:
+            params = params.replace(current=tuple(args.current))
+    elif args.quadratic_drag or args.current is not None or args.added_mass != "paper":
+        raise ValueError("--quadratic-drag, --current and --added-mass apply to the complex "
+                         "model only")
+    model = make_model(args.model, params, **options)
     timepts = np.linspace(0.0, tf, int(round(tf / dt)) + 1)
     if window is not None and window[1] > tf:
         window = None

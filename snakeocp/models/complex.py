@@ -30,12 +30,21 @@ from .base import Model, build_model
 __all__ = ["complex_model", "link_fluid_forces"]
 
 
-def link_fluid_forces(theta, theta_dot, xd, yd, xdd, ydd, coeffs, *,
-                      quadratic_drag=False, current=False):
-    """Global-frame fluid force on each link (vectors of length N), eq. (1)-(2) and [1].
+ADDED_MASS_MODELS = ("paper", "kirchhoff")
 
-    ``coeffs`` is a dict of (symbolic or numeric) c_t, c_n, mu_n, c_t2, c_n2, V_x, V_y.
+
+def link_fluid_forces(theta, theta_dot, xd, yd, xdd, ydd, coeffs, *,
+                      quadratic_drag=False, current=False, added_mass="paper"):
+    """Global-frame fluid force and torque on each link (vectors of length N).
+
+    Eq. (1)-(2) and [1]; ``coeffs`` is a dict of (symbolic or numeric) c_t, c_n,
+    mu_n, c_t2, c_n2, V_x, V_y. ``added_mass="kirchhoff"`` adds the gyroscopic
+    force ``mu_n theta_dot v_n t`` and the Munk moment ``-mu_n v_t v_n`` of the
+    Kirchhoff equations (relative velocity components), which make the added-mass
+    force workless (docs/complex-model.md, section 5). Returns ``(f_x, f_y, tau)``.
     """
+    if added_mass not in ADDED_MASS_MODELS:
+        raise ValueError(f"added_mass must be one of {ADDED_MASS_MODELS}, got {added_mass!r}")
     s, c = ca.sin(theta), ca.cos(theta)
     mu_n, c_t, c_n = coeffs["mu_n"], coeffs["c_t"], coeffs["c_n"]
     if current:
@@ -62,11 +71,19 @@ def link_fluid_forces(theta, theta_dot, xd, yd, xdd, ydd, coeffs, *,
         fn = -coeffs["c_n2"] * vn * ca.fabs(vn)
         fx += c * ft - s * fn
         fy += s * ft + c * fn
-    return fx, fy
+    tau = 0 * theta
+    if added_mass == "kirchhoff":
+        vt = c * vrx + s * vry
+        vn = -s * vrx + c * vry
+        # -mu_n (d/dt v_n)_body n + omega x p_A:  +mu_n theta_dot v_t n + mu_n theta_dot v_n t
+        fx += mu_n * theta_dot * (vt * (-s) + vn * c)
+        fy += mu_n * theta_dot * (vt * c + vn * s)
+        tau = -mu_n * vt * vn                     # Munk moment
+    return fx, fy, tau
 
 
 def complex_model(params: ComplexParams | None = None, *, quadratic_drag: bool = False,
-                  current: bool = False) -> Model:
+                  current: bool = False, added_mass: str = "paper") -> Model:
     """Build the complex model for ``params.n_links`` links.
 
     The numeric coefficients in ``params`` only set ``model.default_params``; the
@@ -77,6 +94,9 @@ def complex_model(params: ComplexParams | None = None, *, quadratic_drag: bool =
         params: the preset (default :meth:`ComplexParams.paper`).
         quadratic_drag: add [1]'s quadratic drag on the relative velocity.
         current: add [1]'s constant irrotational current ``params.current``.
+        added_mass: ``"paper"`` (eq. 2a-c, as in the paper and [1]) or
+            ``"kirchhoff"`` (adds the gyroscopic force and the Munk moment, so that
+            the fluid never does net work on the robot; off the paper's model).
     """
     params = params or ComplexParams.paper()
     n = params.n_links
@@ -104,10 +124,11 @@ def complex_model(params: ComplexParams | None = None, *, quadratic_drag: bool =
     Xdd = e * pos_dd[0] + l * K.T @ (C_th @ theta_d**2 + S_th @ theta_dd)
     Ydd = e * pos_dd[1] + l * K.T @ (S_th @ theta_d**2 - C_th @ theta_dd)
 
-    f_x, f_y = link_fluid_forces(theta, theta_d, Xd, Yd, Xdd, Ydd, coeffs,
-                                 quadratic_drag=quadratic_drag, current=current)
+    f_x, f_y, tau_am = link_fluid_forces(theta, theta_d, Xd, Yd, Xdd, Ydd, coeffs,
+                                         quadratic_drag=quadratic_drag, current=current,
+                                         added_mass=added_mass)
     # fluid torque on each link [1]: -lambda_1 thdd - lambda_2 thd - lambda_3 |thd| thd
-    tau = -lam1 * theta_dd - lam2 * theta_d - lam3 * ca.fabs(theta_d) * theta_d
+    tau = -lam1 * theta_dd - lam2 * theta_d - lam3 * ca.fabs(theta_d) * theta_d + tau_am
 
     # joint torques: u_i acts +u_i on link i+1 and -u_i on link i, i.e. -D^T u
     r_theta = (J * theta_dd + l * S_th @ K @ (m * Xdd - f_x)
@@ -137,5 +158,5 @@ def complex_model(params: ComplexParams | None = None, *, quadratic_drag: bool =
         cm_position=pos, cm_velocity=pos_d, heading=heading,
         forward_velocity=forward_velocity, link_x=X, link_y=Y, link_angles=theta,
         energy=energy, default_params=params.vector(),
-        options=dict(quadratic_drag=quadratic_drag, current=current),
+        options=dict(quadratic_drag=quadratic_drag, current=current, added_mass=added_mass),
         joint_unit="rad")
