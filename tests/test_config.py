@@ -134,3 +134,30 @@ def test_example_scenario_files_are_valid():
         if cmd not in sub.choices:
             continue                         # a command that is not built yet
         load_config(f, sub.choices[cmd], cmd)
+
+
+def test_settings_go_beside_every_written_result_and_not_beside_inputs(tmp_path):
+    from snakeocp.cli._config import write_settings
+
+    p = argparse.ArgumentParser(prog="snakeocp toy")
+    p.add_argument("--params")
+    p.add_argument("--out")
+    p.add_argument("--plot", action="append", metavar="METRIC=FILE")
+    p.add_argument("--folder", dest="out_dir")
+    p.add_argument("--rtol", type=float, default=1e-8)
+    inp = tmp_path / "coeffs.toml"
+    inp.write_text("c_t = 1\n")
+    res, fig, folder = tmp_path / "res.jsonl", tmp_path / "speed.png", tmp_path / "run"
+    ns, resolved = parse_command(p, "toy", ["--params", str(inp), "--out", str(res),
+                                            "--plot", f"speed={fig}", "--folder", str(folder),
+                                            "--rtol", "1e-6"])
+    res.write_text("{}\n")                     # what the command would write
+    fig.write_bytes(b"png")
+    folder.mkdir()
+    written = set(write_settings(ns, resolved, []))
+    assert written == {tmp_path / "res.jsonl.settings.toml",
+                       tmp_path / "speed.png.settings.toml", folder / "settings.toml"}
+    saved = tomllib.loads((folder / "settings.toml").read_text())
+    assert saved["rtol"] == 1e-6 and saved["params"] == str(inp)
+    assert saved["plot"] == [f"speed={fig}"]
+    assert not (tmp_path / "coeffs.toml.settings.toml").exists()

@@ -16,8 +16,9 @@ come from the sub-parser's argparse actions, so a command added later gets
 ``--config`` without a change to its module. Options given on the command line
 override the file. After the command has run, the resolved settings (every
 option, whether from the command line, the file or the default) are written as
-TOML next to each result it wrote: ``<file>.settings.toml`` beside an output
-file, ``settings.toml`` inside an output folder. That file reruns the study:
+TOML next to each result it wrote: ``<file>.settings.toml`` beside every file
+named by an option that the run created or changed (inputs are left alone),
+``settings.toml`` inside an output folder (``--out DIR``). That file reruns the study:
 ``snakeocp CMD --config <that file>``.
 """
 
@@ -306,7 +307,8 @@ def parse_command(parser: argparse.ArgumentParser, command: str, argv: list[str]
             raw = val == a.const
         settings[name] = _tomlable(raw)
     ns.command = command
-    return ns, {"settings": settings, "config": known.config}
+    return ns, {"settings": settings, "config": known.config,
+                "before": snapshot_outputs(ns, parser)}
 
 
 def _raw_from_cli(a, val, strings):
@@ -374,29 +376,60 @@ def settings_toml(command: str, settings: dict, argv=None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _targets(ns) -> list[Path]:
-    out = []
-    for dest in OUTPUT_DESTS:
-        val = getattr(ns, dest, None)
-        if not isinstance(val, (str, Path)) or not str(val):
-            continue
-        p = Path(val)
-        if p.is_dir():
-            out.append(p / "settings.toml")
-        elif p.is_file():
-            out.append(p.with_name(p.name + ".settings.toml"))
+def _candidate_paths(ns, actions) -> set[Path]:
+    """Paths named by string options (``FILE`` or ``...=FILE``): possible results."""
+    out = set()
+    for a in actions.values():
+        val = getattr(ns, a.dest, None)
+        vals = val if isinstance(val, list) else [val]
+        for v in vals:
+            if isinstance(v, Path):
+                v = str(v)
+            if not isinstance(v, str) or not v or "\n" in v:
+                continue
+            for c in {v, v.rsplit("=", 1)[-1]}:
+                if c:
+                    out.add(Path(c))
     return out
 
 
-def write_settings(ns, resolved: dict, argv=None) -> list[Path]:
-    """Write the resolved settings beside every result ``ns`` names; the paths written.
+def _stamp(p: Path):
+    try:
+        st = p.stat()
+    except OSError:
+        return None
+    return (st.st_mtime_ns, st.st_size)
 
-    A settings file is only written where the command produced its output, and an
-    existing file is only replaced if it is one of these settings files.
+
+def snapshot_outputs(ns, parser) -> dict:
+    """Modification stamps of every path the options name, taken before the run."""
+    return {p: _stamp(p) for p in _candidate_paths(ns, _settable_actions(parser))}
+
+
+def _targets(ns, before: dict) -> list[Path]:
+    """Where settings go: beside each file the run created or changed, and inside
+    each output folder (options ``--out``, ``--output``, ``--out-dir``, ...)."""
+    out = []
+    for p, stamp in sorted(before.items()):
+        if p.is_file() and _stamp(p) != stamp and not p.name.endswith(".settings.toml"):
+            out.append(p.with_name(p.name + ".settings.toml"))
+    for dest in OUTPUT_DESTS:
+        val = getattr(ns, dest, None)
+        if isinstance(val, (str, Path)) and str(val) and Path(val).is_dir():
+            out.append(Path(val) / "settings.toml")
+    return list(dict.fromkeys(out))
+
+
+def write_settings(ns, resolved: dict, argv=None) -> list[Path]:
+    """Write the resolved settings beside every result the run wrote; the paths written.
+
+    A result is a file named by an option (``--out FILE``, ``--netcdf FILE``,
+    ``--heatmap M:X:Y=FILE``, ...) that the run created or changed, or an output
+    folder. An existing file is only replaced if it is one of these settings files.
     """
     text = settings_toml(ns.command, resolved["settings"], argv)
     written = []
-    for target in _targets(ns):
+    for target in _targets(ns, resolved.get("before", {})):
         if target.exists() and not target.read_text().startswith(_HEADER):
             continue
         target.write_text(text)
