@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from snakeocp.analysis import (ShootingError, find_periodic_orbit, monodromy_finite_difference,
-                               pd_eigenvalues)
+from snakeocp.analysis import (ShootingError, find_periodic_orbit, floquet_multipliers,
+                               monodromy_finite_difference, pd_eigenvalues)
 from snakeocp.analysis.periodic import lift_state, reduce_state
 from snakeocp.gaits import Gait, JointPD
 from snakeocp.models import make_model
@@ -52,6 +52,20 @@ def assert_quadratic(history, floor=1e-9):
     assert contraction[-1] < 0.1 * contraction[0] or e[-1] < floor, history
 
 
+def multiplier_mismatch(model, orbit, J_fd):
+    """Largest distance between matched multipliers of the sensitivity and the
+    finite-difference monodromy matrices. Both go through floquet_multipliers (the
+    reduced block's eigenvalues and the cyclic block's diagonal): the cyclic block
+    is a Jordan block at 1 (p' depends on psi), whose eigenvalues from a full
+    eig() would be perturbed by sqrt(error) and say nothing about the dynamics."""
+    w1 = np.array([complex(f["real"], f["imag"]) for f in orbit.floquet])
+    w2 = np.array([complex(f["real"], f["imag"])
+                   for f in floquet_multipliers(model, J_fd, orbit.controller, orbit.period)])
+    cost = np.abs(w1[:, None] - w2[None, :])
+    i, j = linear_sum_assignment(cost)
+    return cost[i, j].max()
+
+
 def check_orbit(model, orbit, periods=20):
     hist = orbit.residual_history
     assert hist[-1] < 1e-9
@@ -82,11 +96,8 @@ def test_floquet_multipliers_match_finite_difference_monodromy(orbits, co_model,
     model = co_model if name == "control-oriented" else small_complex
     o = orbits[name]
     y = np.concatenate([o.reduced_state, [0, 0, 0]])
-    Jfd = monodromy_finite_difference(model, o.gait, o.controller, y, o.params)
-    w1, w2 = np.linalg.eigvals(o.monodromy), np.linalg.eigvals(Jfd)
-    cost = np.abs(w1[:, None] - w2[None, :])
-    i, j = linear_sum_assignment(cost)
-    assert cost[i, j].max() < 1e-5
+    assert multiplier_mismatch(model, o, monodromy_finite_difference(
+        model, o.gait, o.controller, y, o.params)) < 1e-5
 
 
 @pytest.mark.parametrize("name", ["control-oriented", "complex"])
@@ -175,8 +186,5 @@ def test_paper_gaits_ten_links(name, pattern):
     o = find_periodic_orbit(model, Gait(pattern, amp, OMEGA, BETA))
     check_orbit(model, o)
     y = np.concatenate([o.reduced_state, [0, 0, 0]])
-    Jfd = monodromy_finite_difference(model, o.gait, o.controller, y, o.params)
-    w1, w2 = np.linalg.eigvals(o.monodromy), np.linalg.eigvals(Jfd)
-    cost = np.abs(w1[:, None] - w2[None, :])
-    i, j = linear_sum_assignment(cost)
-    assert cost[i, j].max() < 1e-5
+    assert multiplier_mismatch(model, o, monodromy_finite_difference(
+        model, o.gait, o.controller, y, o.params)) < 1e-5
