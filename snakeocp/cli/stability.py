@@ -1,0 +1,129 @@
+"""``snakeocp stability``: periodic orbit, Floquet multipliers and straight-line eigenvalues."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..gaits import Gait, JointPD
+from ..models import make_model
+from ..scenarios import PAPER_AMPLITUDE
+from ._common import add_json_flag, emit_json, info
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "stability", help="periodic orbit of a gait, Floquet multipliers, straight eigenvalues",
+        description="Find the periodic steady state of a gait by Newton shooting on the "
+                    "reduced state (position and heading are cyclic), its Floquet "
+                    "multipliers from integrator sensitivities, and the eigenvalues at the "
+                    "straight configuration (at rest and in straight motion, open loop and "
+                    "with the joint PD closed).")
+    p.add_argument("--model", required=True, choices=["complex", "control-oriented"])
+    p.add_argument("--pattern", required=True, choices=["lateral", "eel"],
+                   help="gait, eq. (5) or (6)")
+    p.add_argument("--alpha", type=float,
+                   help="amplitude alpha (rad for complex, m for control-oriented; default "
+                        "the paper's 13.9 deg / 0.043 m)")
+    p.add_argument("--alpha-deg", type=float, help="amplitude alpha in degrees (complex)")
+    p.add_argument("--omega", type=float, help="angular frequency omega [rad/s] (default 120 deg/s)")
+    p.add_argument("--omega-deg", type=float, help="angular frequency omega [deg/s]")
+    p.add_argument("--beta", type=float, help="phase shift beta [rad] (default 40 deg)")
+    p.add_argument("--beta-deg", type=float, help="phase shift beta [deg]")
+    p.add_argument("--offset", type=float, default=0.0,
+                   help="constant joint offset phi_0 (joint units; default 0)")
+    p.add_argument("--links", type=int, default=10, help="number of links N (default 10)")
+    p.add_argument("--kp", type=float, default=200.0, help="PD gain k_p (default 200)")
+    p.add_argument("--kd", type=float, default=50.0, help="PD gain k_d (default 50)")
+    p.add_argument("--params", metavar="FILE",
+                   help="coefficient file (TOML or JSON) in place of the model's preset")
+    p.add_argument("--tol", type=float, default=1e-9,
+                   help="Newton tolerance on ||P(r) - r||_inf (default 1e-9)")
+    p.add_argument("--max-iter", type=int, default=15, help="Newton iterations (default 15)")
+    p.add_argument("--integrator-tol", type=float, default=1e-11,
+                   help="IDAS relative and absolute tolerance (default 1e-11)")
+    p.add_argument("--warmup-periods", type=int, default=0,
+                   help="periods simulated from rest before Newton (default 0)")
+    p.add_argument("--forward-velocity", type=float,
+                   help="speed of the straight-motion equilibrium [m/s] (default: the "
+                        "orbit's mean forward velocity)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def _pick(deg, rad, default):
+    if deg is not None and rad is not None:
+        raise ValueError("give the value in radians or in degrees, not both")
+    return math.radians(deg) if deg is not None else rad if rad is not None else default
+
+
+def run(args) -> int:
+    from ..analysis import ShootingError, analyse_straight, find_periodic_orbit
+    from ..coefficients import load_params
+    from ..params import ComplexParams, ControlOrientedParams
+
+    if args.links < 2:
+        raise ValueError(f"--links must be an integer >= 2, got {args.links}")
+    if args.max_iter < 1:
+        raise ValueError(f"--max-iter must be >= 1, got {args.max_iter}")
+    if args.warmup_periods < 0:
+        raise ValueError(f"--warmup-periods must be >= 0, got {args.warmup_periods}")
+    alpha = _pick(args.alpha_deg, args.alpha, PAPER_AMPLITUDE[args.model])
+    omega = _pick(args.omega_deg, args.omega, math.radians(120.0))
+    beta = _pick(args.beta_deg, args.beta, math.radians(40.0))
+    gait = Gait(args.pattern, alpha, omega, beta, args.offset)
+    ctrl = JointPD(args.kp, args.kd, "acceleration")
+    if args.params:
+        params = load_params(args.params, args.model, n_links=args.links)
+    else:
+        params = (ComplexParams.paper(args.links) if args.model == "complex"
+                  else ControlOrientedParams.paper(args.links))
+    model = make_model(args.model, params)
+
+    out = {"model": model.name, "gait": gait.to_dict(),
+           "controller": {"kp": ctrl.kp, "kd": ctrl.kd, "kind": ctrl.kind},
+           "period": gait.period}
+    info(f"stability {model.name}, {args.pattern}: Newton shooting over T = {gait.period:.4g} s")
+    try:
+        orbit = find_periodic_orbit(
+            model, gait, ctrl, params, tol=args.tol, max_iter=args.max_iter,
+            integrator_tol=args.integrator_tol, warmup_periods=args.warmup_periods,
+            verbose=lambda k, r: info(f"  Newton {k}: ||P(r) - r||_inf = {r:.3e}"))
+    except ShootingError as err:
+        info(f"snakeocp stability: error: {err}")
+        if args.json:
+            out.update(status=f"failed: {err}", newton_residual_history=err.history,
+                       last_residual=err.last_residual)
+            emit_json(out)
+        return 1
+    U = (args.forward_velocity if args.forward_velocity is not None
+         else orbit.mean_forward_velocity)
+    eq = analyse_straight(model, params, forward_velocity=U, kp=ctrl.kp, kd=ctrl.kd,
+                          horizon=gait.period)
+    od = orbit.to_dict()
+    out.update(status="success", mean_forward_velocity=orbit.mean_forward_velocity,
+               floquet_multipliers=od["floquet_multipliers"],
+               newton_residual_history=od["newton_residual_history"],
+               newton_iterations=od["newton_iterations"],
+               turning_rate=orbit.turning_rate,
+               heading_change_per_period=orbit.heading_change_per_period,
+               displacement_per_period=od["displacement_per_period"],
+               forward_velocity_settling_rate=orbit.forward_velocity_settling_rate,
+               stable=orbit.stable, symmetry_residual=orbit.symmetry_residual,
+               straight_equilibrium=eq.to_dict())
+    if args.json:
+        emit_json(out)
+    else:
+        info(f"periodic orbit: mean forward velocity {orbit.mean_forward_velocity:.6f} m/s, "
+             f"turning rate {orbit.turning_rate:.3e} rad/s, "
+             f"{'stable' if orbit.stable else 'NOT stable'}")
+        info("Floquet multipliers (modulus, mode):")
+        for f in orbit.floquet:
+            tag = "trivial" if f["trivial"] else ""
+            info(f"  {f['real']:+.6e} {f['imag']:+.3e}i  |{f['modulus']:.6e}|  {f['mode']} {tag}")
+        info(f"forward velocity settles at {orbit.forward_velocity_settling_rate:.4f} 1/s")
+        for key, w in eq.eigenvalues.items():
+            info(f"eigenvalues {key}: max real part {np.max(w.real):+.4f}, "
+                 f"{np.sum(np.abs(w) < 1e-9)} zero")
+    return 0
