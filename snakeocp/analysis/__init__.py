@@ -1,6 +1,7 @@
 """Analysis of both models: linearisation, equilibria, periodic gaits, averaging and
 the paper's Section III properties."""
 
+from .averaging import averaged_forward_velocity, averaged_terms
 from .equilibria import StraightAnalysis, analyse_straight, pd_eigenvalues, straight_state
 from .linearise import finite_difference_jacobian, linearise, linearise_closed_loop
 from .periodic import (PeriodicOrbit, ShootingError, find_periodic_orbit, floquet_multipliers,
@@ -9,4 +10,5 @@ from .periodic import (PeriodicOrbit, ShootingError, find_periodic_orbit, floque
 __all__ = ["linearise", "linearise_closed_loop", "finite_difference_jacobian",
            "analyse_straight", "StraightAnalysis", "straight_state", "pd_eigenvalues",
            "find_periodic_orbit", "PeriodicOrbit", "ShootingError", "period_map",
-           "monodromy_finite_difference", "floquet_multipliers"]
+           "monodromy_finite_difference", "floquet_multipliers",
+           "averaged_forward_velocity", "averaged_terms"]
