@@ -5,9 +5,11 @@ Python process with the Agg backend and ``SNAKEOCP_FAST=1`` (the notebooks read
 it to shorten horizons and iteration counts), in a temporary folder. This needs
 no Jupyter kernel; notebooks must therefore be plain Python (no ``%`` magics).
 A notebook whose metadata has ``"snakeocp": {"slow": true}`` runs only with
-``--runslow``. The stored notebooks must carry no outputs.
+``--runslow``; one whose ``"requires"`` lists a module that is not installed
+(a part of the package still being built) is skipped with that reason. The stored notebooks must carry no outputs.
 """
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -38,11 +40,21 @@ print("ok", file=sys.stderr)
 """
 
 
+def _importable(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
+
+
 def _params():
     out = []
     for path in NOTEBOOKS:
         meta = json.loads(path.read_text()).get("metadata", {}).get("snakeocp", {})
         marks = [pytest.mark.slow] if meta.get("slow") else []
+        missing = [m for m in meta.get("requires", []) if not _importable(m)]
+        if missing:
+            marks.append(pytest.mark.skip(reason=f"needs {', '.join(missing)}"))
         out.append(pytest.param(path, id=path.stem, marks=marks))
     return out
 
