@@ -23,7 +23,9 @@ most those.
 from __future__ import annotations
 
 import os
+import signal
 import socket
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -135,8 +137,7 @@ def run_sweep(spec: SweepSpec, path, *, workers: int | None = None,
         n_workers = max(1, min(n_workers, len(todo))) if todo else n_workers
         if n_workers == 1 or len(todo) <= 1:
             executor, n_workers = "serial", 1
-            for i in todo:
-                record(evaluate_point(spec.settings(i)))
+            _run_serial(spec, todo, record)
         else:
             executor = "processes"
             _run_processes(spec, todo, record, n_workers)
@@ -148,8 +149,37 @@ def run_sweep(spec: SweepSpec, path, *, workers: int | None = None,
                     executor=executor, workers=n_workers, dataset=ds)
 
 
+def _run_serial(spec, todo, record) -> None:
+    """One point after the other in this process.
+
+    Ctrl-C inside the integrator reaches CasADi, which reports it as a failed
+    solve; a SIGINT handler notes it so that the point is not recorded as failed
+    and the sweep stops (and resumes later) instead.
+    """
+    interrupted = []
+
+    def on_sigint(signum, frame):
+        interrupted.append(signum)
+        raise KeyboardInterrupt
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, on_sigint) if main else None
+    try:
+        for i in todo:
+            result = evaluate_point(spec.settings(i))
+            if interrupted:
+                raise KeyboardInterrupt
+            record(result)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+
+
 def _warm_worker() -> None:
-    """Process initializer: import the model code once, before the first point."""
+    """Process initializer: leave Ctrl-C to the parent (it stops the sweep and keeps
+    what finished; a worker interrupted inside the integrator would instead report
+    a failed point) and import the model code before the first point."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from . import evaluate  # noqa: F401
 
 
