@@ -203,8 +203,8 @@ def run(args) -> int:
                                                if res.computed else None),
                "fingerprint": spec.fingerprint()}
     ok = ds.status == "ok"
-    if bool(ok.any()):
-        v = ds.mean_forward_velocity.where(ok)
+    v = ds.mean_forward_velocity.where(ok)
+    if bool(np.isfinite(v.values).any()):
         flat = int(np.nanargmax(v.values))
         idx = np.unravel_index(flat, v.shape)
         best = {d: ds[d].values[i].item() for d, i in zip(v.dims, idx)}

@@ -171,6 +171,7 @@ def _evaluate(s: dict) -> dict:
                                           s["steady_tol"]))
     except Exception as err:        # a point never stops the sweep: say why it failed
         out["status"] = "failed"
-        out["reason"] = f"{type(err).__name__}: {str(err).strip().splitlines()[-1] if str(err).strip() else ''}"
+        lines = str(err).strip().splitlines()
+        out["reason"] = f"{type(err).__name__}: {lines[-1] if lines else ''}"
     out["wall_time"] = time.perf_counter() - wall0
     return out

@@ -380,7 +380,9 @@ class SweepSpec:
 
     def fingerprint(self) -> str:
         """A hash of everything that determines the results."""
-        text = json.dumps(self.to_dict(), sort_keys=True)
+        # the resolved base holds the preset values too: a changed preset is a new sweep
+        text = json.dumps({**self.to_dict(), "resolved_base": self._resolved_base},
+                          sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def unit(self, name: str) -> str:

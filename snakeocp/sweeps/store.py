@@ -187,6 +187,5 @@ def results_dataset(spec: SweepSpec, records):
         ds[name].attrs["units"] = spec.unit(name)
     ds.attrs.update(model=spec.model, pattern=spec.pattern,
                     spec=json.dumps(spec.to_dict()), fingerprint=spec.fingerprint(),
-                    n_points=spec.n_points, n_done=len(list(ds.status.values.ravel()[
-                        ds.status.values.ravel() != ""])))
+                    n_points=spec.n_points, n_done=int((status != "").sum()))
     return ds
