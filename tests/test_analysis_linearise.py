@@ -1,6 +1,5 @@
 """Linearisation and the straight equilibria of both models."""
 
-import math
 
 import numpy as np
 import pytest

@@ -5,7 +5,6 @@ sign of the drag anisotropy or of the added mass) and must then fail.
 """
 
 import math
-import warnings
 
 import numpy as np
 import pytest

@@ -22,7 +22,6 @@ import numpy as np
 from ..gaits import Gait, JointPD, gait_parameter_vector
 from ..models.base import Model
 from ..models.complex import link_fluid_forces
-from ..params import ComplexParams
 from ..simulate import closed_loop_functions, simulate
 from ..trajectory import Trajectory
 
