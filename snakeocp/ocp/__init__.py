@@ -1,0 +1,18 @@
+"""Periodic gait optimisation by direct collocation (IPOPT through CasADi).
+
+Three separate objects, as in rockit: the problem (:class:`GaitProblem`), the
+transcription (:class:`DirectCollocation`) and the solver options
+(:class:`SolverOptions`); :func:`solve_gait` combines them and returns a
+:class:`GaitSolution`.
+"""
+
+from .collocation import SCHEMES, DirectCollocation
+from .options import SolverOptions
+from .problem import OBJECTIVES, PATTERNS, POWER_CONVENTIONS, GaitProblem
+from .solution import GaitSolution, Resimulation, SampledGait
+from .solve import default_initial_gait, periodic_warm_start, resimulate, solve_gait
+
+__all__ = ["GaitProblem", "DirectCollocation", "SolverOptions", "GaitSolution",
+           "SampledGait", "Resimulation", "solve_gait", "resimulate",
+           "periodic_warm_start", "default_initial_gait", "PATTERNS", "OBJECTIVES",
+           "POWER_CONVENTIONS", "SCHEMES"]

@@ -1,0 +1,74 @@
+"""IPOPT settings for the gait optimisation, passed to ``casadi.nlpsol``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["SolverOptions"]
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Options of ``ca.nlpsol(..., "ipopt", opts)``.
+
+    Attributes:
+        max_iter: IPOPT iteration limit.
+        tol: IPOPT's convergence tolerance (scaled NLP error).
+        constr_viol_tol: absolute constraint-violation tolerance at convergence.
+        acceptable_tol: tolerance of IPOPT's "solved to acceptable level".
+        linear_solver: IPOPT's linear solver (``"mumps"`` ships with CasADi).
+        mumps_pivot_order: MUMPS fill-reducing ordering (5: METIS, measured 2-4x
+            faster than the automatic choice on these banded periodic KKT systems).
+        mu_strategy: barrier update, ``"monotone"`` (default) or ``"adaptive"``.
+            From the simulated warm start, monotone with a small ``mu_init``
+            converged in 10-15 iterations where adaptive wandered for hundreds
+            (control-oriented model, N = 10, measured).
+        mu_init: initial barrier parameter (small: the warm start is close to a
+            periodic orbit already).
+        print_level: IPOPT verbosity 0..12 (0: silent).
+        objective_scale: the objective is divided by the warm start's value of the
+            objective quantity times this factor (larger: smaller objective, more
+            cautious steps).
+        expand: expand the MX graph to SX before solving (faster evaluation).
+        extra: further IPOPT options, passed through unchanged.
+    """
+
+    max_iter: int = 500
+    tol: float = 1e-8
+    constr_viol_tol: float = 1e-8
+    acceptable_tol: float = 1e-6
+    linear_solver: str = "mumps"
+    mumps_pivot_order: int = 5
+    mu_strategy: str = "monotone"
+    mu_init: float = 1e-3
+    print_level: int = 0
+    objective_scale: float = 1.0
+    expand: bool = True
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter \
+                or self.max_iter < 0:
+            raise ValueError(f"max_iter must be an integer >= 0, got {self.max_iter!r}")
+        for name in ("tol", "constr_viol_tol", "acceptable_tol", "mu_init"):
+            val = getattr(self, name)
+            if not (isinstance(val, (int, float)) and 0 < val < 1):
+                raise ValueError(f"{name} must be in (0, 1), got {val!r}")
+        if self.mu_strategy not in ("adaptive", "monotone"):
+            raise ValueError(f"mu_strategy must be 'adaptive' or 'monotone', "
+                             f"got {self.mu_strategy!r}")
+        if not 0 <= int(self.print_level) <= 12:
+            raise ValueError(f"print_level must be in [0, 12], got {self.print_level!r}")
+
+    def to_casadi(self) -> dict:
+        ipopt = {"max_iter": int(self.max_iter), "tol": self.tol,
+                 "constr_viol_tol": self.constr_viol_tol,
+                 "acceptable_tol": self.acceptable_tol,
+                 "linear_solver": self.linear_solver, "mu_strategy": self.mu_strategy,
+                 "mu_init": self.mu_init,
+                 "print_level": int(self.print_level), "sb": "yes"}
+        if self.linear_solver == "mumps":
+            ipopt["mumps_pivot_order"] = int(self.mumps_pivot_order)
+        ipopt.update(self.extra)
+        return {"ipopt": ipopt, "print_time": False, "expand": bool(self.expand),
+                "error_on_fail": False}

@@ -1,0 +1,151 @@
+"""The periodic gait optimisation problem (what is optimised, under which limits).
+
+One gait period of the closed loop is optimised with a free period. Two families
+of decision variables:
+
+* ``pattern="lateral"`` or ``"eel"`` (parametric): alpha, omega, beta of eq. (5)
+  or (6) with zero offset; the joints follow the reference through the PD law
+  (41) on the partially feedback-linearised dynamics, ``S vdot = ubar``;
+* ``pattern="free"`` (free-form): the joint motion itself. The commanded joint
+  accelerations ``S vdot`` at the collocation points are free; the actuator
+  torques (forces) are whatever the model needs to realise them.
+
+Power is the mechanical actuator power ``P = sum_i u_i phi_dot_i`` [W]. With
+``power="signed"`` (default) negative power is energy recovered by the actuators
+and counted as such (the mean is the energy dissipated in the fluid per unit
+time on a periodic orbit); ``power="absolute"`` charges ``|P|`` (no
+regeneration), smoothed as ``sqrt(P^2 + eps^2)`` with ``eps = power_smoothing``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..gaits import JointPD, amplitude_profile
+from ..models.base import Model
+from ..params import check_finite, check_positive
+
+__all__ = ["GaitProblem", "PATTERNS", "OBJECTIVES", "POWER_CONVENTIONS"]
+
+PATTERNS = ("lateral", "eel", "free")
+OBJECTIVES = ("speed", "cot", "power")
+POWER_CONVENTIONS = ("signed", "absolute")
+
+
+def _opt_positive(name, value, unit):
+    return None if value is None else check_positive(name, value, unit)
+
+
+@dataclass(frozen=True, eq=False)
+class GaitProblem:
+    """A periodic gait optimisation problem for one model.
+
+    Attributes:
+        model: the :class:`~snakeocp.models.Model`.
+        pattern: ``"lateral"``, ``"eel"`` (parametric) or ``"free"`` (free-form).
+        objective: ``"speed"`` (maximise the mean forward velocity), ``"cot"``
+            (minimise the cost of transport, mean power / mean forward velocity,
+            [J/m]) or ``"power"`` (minimise the mean power at the required speed).
+        max_amplitude: bound on every joint coordinate ``|phi_i|`` over the
+            period [rad for the complex model, m for the control-oriented one];
+            for a parametric gait this is ``|alpha| max_i w_i <= max_amplitude``.
+        max_actuator: bound on every actuator ``|u_i|`` [N m or N].
+        power_budget: bound on the mean power [W] (convention ``power``).
+        speed: required mean forward velocity [m/s]: a lower bound for every
+            objective; objective ``"power"`` needs it.
+        power: ``"signed"`` or ``"absolute"`` (see the module docstring).
+        power_smoothing: eps of the smoothed absolute value [W].
+        frequency_bounds: bounds on omega = 2 pi / T [rad/s].
+        phase_bounds: bounds on beta [rad] (parametric gaits).
+        controller: the joint PD (41) the parametric gaits run under; its gains
+            set how the joints follow the reference (kind "acceleration" only).
+        params: model coefficients (None: the model's preset).
+        no_net_heading_change: constrain the heading to return to its initial
+            value after one period (else it may turn by a free angle per period).
+    """
+
+    model: Model
+    pattern: str = "lateral"
+    objective: str = "speed"
+    max_amplitude: float | None = None
+    max_actuator: float | None = None
+    power_budget: float | None = None
+    speed: float | None = None
+    power: str = "signed"
+    power_smoothing: float = 1e-4
+    frequency_bounds: tuple[float, float] = (0.2, 20.0)
+    phase_bounds: tuple[float, float] = (0.0, math.pi)
+    controller: JointPD = field(default_factory=JointPD)
+    params: object = None
+    no_net_heading_change: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.model, Model):
+            raise ValueError("model must be a snakeocp Model (see snakeocp.models.make_model)")
+        if self.pattern not in PATTERNS:
+            raise ValueError(f"pattern must be one of {PATTERNS}, got {self.pattern!r}")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        if self.power not in POWER_CONVENTIONS:
+            raise ValueError(f"power must be one of {POWER_CONVENTIONS}, got {self.power!r}")
+        unit = self.model.joint_unit
+        object.__setattr__(self, "max_amplitude",
+                           _opt_positive("max_amplitude", self.max_amplitude, unit))
+        act_unit = "N m" if unit == "rad" else "N"
+        object.__setattr__(self, "max_actuator",
+                           _opt_positive("max_actuator", self.max_actuator, act_unit))
+        object.__setattr__(self, "power_budget",
+                           _opt_positive("power_budget", self.power_budget, "W"))
+        object.__setattr__(self, "speed", _opt_positive("speed", self.speed, "m/s"))
+        check_positive("power_smoothing", self.power_smoothing, "W")
+        lo, hi = (check_finite("frequency_bounds", v) for v in self.frequency_bounds)
+        if not 0 < lo < hi:
+            raise ValueError(f"frequency_bounds must satisfy 0 < omega_min < omega_max "
+                             f"[rad/s], got {self.frequency_bounds}")
+        object.__setattr__(self, "frequency_bounds", (lo, hi))
+        blo, bhi = (check_finite("phase_bounds", v) for v in self.phase_bounds)
+        if not blo < bhi:
+            raise ValueError(f"phase_bounds must satisfy beta_min < beta_max [rad], "
+                             f"got {self.phase_bounds}")
+        object.__setattr__(self, "phase_bounds", (blo, bhi))
+        if self.objective == "power" and self.speed is None:
+            raise ValueError("objective 'power' (minimise mean power at a required speed) "
+                             "needs speed, the required mean forward velocity [m/s]")
+        if self.pattern != "free" and self.controller.kind != "acceleration":
+            raise ValueError("the parametric gaits run under the PD law (41) on commanded "
+                             "joint accelerations: controller.kind must be 'acceleration'")
+        self.model.params_vector(self.params)      # validates params
+
+    @property
+    def parametric(self) -> bool:
+        return self.pattern != "free"
+
+    @property
+    def params_vector(self) -> np.ndarray:
+        return self.model.params_vector(self.params)
+
+    def amplitude_weights(self) -> np.ndarray:
+        """``w_i`` of eq. (5)/(6) (parametric gaits)."""
+        return amplitude_profile(self.pattern, self.model.n_links)
+
+    def alpha_bounds(self) -> tuple[float, float]:
+        """Bounds on alpha >= 0 (a negative alpha is a half-period time shift)."""
+        if self.max_amplitude is not None:
+            return (0.0, self.max_amplitude / float(np.max(self.amplitude_weights())))
+        # without a bound: about 60 deg of joint angle or half a link length
+        return (0.0, math.radians(60.0) if self.model.joint_unit == "rad"
+                else 0.5 * float(self.params_vector[1]))
+
+    def describe(self) -> dict:
+        return {"model": self.model.name, "n_links": self.model.n_links,
+                "pattern": self.pattern, "objective": self.objective,
+                "max_amplitude": self.max_amplitude, "max_actuator": self.max_actuator,
+                "power_budget": self.power_budget, "speed": self.speed,
+                "power": self.power, "frequency_bounds": list(self.frequency_bounds),
+                "phase_bounds": list(self.phase_bounds),
+                "controller": {"kp": self.controller.kp, "kd": self.controller.kd},
+                "no_net_heading_change": self.no_net_heading_change,
+                "joint_unit": self.model.joint_unit}
