@@ -368,6 +368,14 @@ def bench_jit(tol, repeats, plain_wall, plain_integ, flag="-O1"):
 
 
 # --------------------------------------------------------------------- sweep
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its finished children (the pool's workers)."""
+    import resource
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def bench_sweep(n_per_axis, workers_list):
     from snakeocp.sweeps import SweepSpec, run_sweep
 
@@ -382,15 +390,21 @@ def bench_sweep(n_per_axis, workers_list):
     rates = {}
     with tempfile.TemporaryDirectory() as tmp:
         for w in workers_list:
+            cpu0 = _cpu_seconds()
             t0 = time.perf_counter()
             run = run_sweep(spec, Path(tmp) / f"sweep{w}.jsonl", workers=w)
             wall = time.perf_counter() - t0
+            cpu = _cpu_seconds() - cpu0
+            # CPU seconds this run got per wall second: about w on an idle machine
+            out[f"cpu_per_wall_{w}_workers"] = cpu / wall
             rates[str(w)] = run.simulated_time / wall
             out[f"wall_s_{w}_workers"] = wall
             out[f"failed_{w}_workers"] = run.failed
             out["simulated_s"] = run.simulated_time
             say(f"  sweep of {spec.n_points} gaits on {w} worker(s): {wall:.1f} s, "
-                f"{run.simulated_time:.0f} simulated s, {rates[str(w)]:.0f} sim s per wall s")
+                f"{run.simulated_time:.0f} simulated s, {rates[str(w)]:.0f} sim s per wall s "
+                f"(CPU seconds per wall second {cpu / wall:.2f}; load average "
+                f"{os.getloadavg()[0]:.1f})")
     out["sim_seconds_per_wall_second"] = rates
     if "1" in rates and "2" in rates:
         out["speedup_2_vs_1_workers"] = rates["2"] / rates["1"]
@@ -410,12 +424,14 @@ def main(argv=None) -> int:
                     help="rtol = atol of both integrators (default 1e-6, as the paper)")
     ap.add_argument("--repeats", type=int, default=5, help="timed snakeocp repeats (median)")
     ap.add_argument("--no-jit", action="store_true", help="skip the JIT benchmark")
+    ap.add_argument("--sweep-only", action="store_true",
+                    help="only the 1000-gait sweep (to re-measure it on a quieter machine)")
     args = ap.parse_args(argv)
     repeats = 1 if args.quick else args.repeats
     result = {"machine": {"cpus": os.cpu_count(), "load_average": list(os.getloadavg())},
               "tolerance": args.tol}
 
-    for name in ("complex", "control-oriented"):
+    for name in () if args.sweep_only else ("complex", "control-oriented"):
         key = name.replace("-", "_")
         err = check_baseline(name, n_states=50 if args.quick else 200)
         say(f"{name}: numpy closed loop against snakeocp's at random states: largest "
@@ -453,7 +469,7 @@ def main(argv=None) -> int:
             f"{b['python_between_segments_s']:.3f} s, torques and outputs on "
             f"{r['samples']} samples {b['outputs_and_torques_s']:.3f} s")
 
-    if not args.quick and not args.no_jit:
+    if not args.quick and not args.no_jit and not args.sweep_only:
         c = result["complex_fig5"]
         result["jit"] = {}
         for flag in ("-O0", "-O1"):
