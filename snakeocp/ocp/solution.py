@@ -128,6 +128,8 @@ class GaitSolution:
         resimulation: a :class:`Resimulation` or None.
         objective: the objective value (scaled as solved).
         cpu_time: CPU seconds of ``warm_start``, ``build``, ``solve``, ``resimulate``.
+        closest_feasible: after a failure with a required speed, the fastest gait
+            under the other limits (a :class:`GaitSolution`), else None.
         state_names: names of the columns of ``x``.
     """
 
@@ -157,6 +159,7 @@ class GaitSolution:
     resimulation: Resimulation | None = None
     cpu_time: dict = field(default_factory=dict)
     decision: np.ndarray | None = field(default=None, repr=False)
+    closest_feasible: "GaitSolution | None" = field(default=None, repr=False)
 
     @property
     def gait(self) -> Gait | None:
@@ -201,6 +204,13 @@ class GaitSolution:
         }
         if self.alpha is not None and self.problem.model.joint_unit == "rad":
             out["alpha_deg"] = math.degrees(self.alpha)
+        if self.closest_feasible is not None:
+            cf = self.closest_feasible
+            out["closest_feasible"] = {
+                "success": cf.success, "status": cf.status, "alpha": cf.alpha,
+                "omega": cf.omega, "beta": cf.beta, "period": cf.period,
+                "mean_forward_velocity": cf.mean_forward_velocity,
+                "mean_power": cf.mean_power, "cost_of_transport": cf.cost_of_transport}
         if self.resimulation is not None:
             out["resimulation"] = self.resimulation.to_dict()
             out["resimulation_velocity_error"] = self.resimulation.velocity_error

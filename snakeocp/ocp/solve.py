@@ -21,6 +21,7 @@ symmetries of the swimming problem); free-form gaits also fix ``phi_1(0) = 0``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -497,7 +498,7 @@ def _failure_words(problem: GaitProblem, status: str, sol: dict) -> str:
 def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = None,
                options: SolverOptions | None = None, *, initial_gait: Gait | None = None,
                warm_start: GaitSolution | None = None, resimulate_solution: bool = True,
-               refine: int = 10) -> GaitSolution:
+               refine: int = 10, _allow_fallback: bool = True) -> GaitSolution:
     """Solve ``problem`` by direct collocation with IPOPT (exact Hessian).
 
     Args:
@@ -513,7 +514,8 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
         refine: samples per interval of the refined grid.
     Returns:
         a :class:`GaitSolution`; on failure ``success`` is False, ``message`` says
-        why and the fields hold IPOPT's last iterate.
+        why and the fields hold IPOPT's last iterate; when a required speed was
+        given, ``closest_feasible`` holds the fastest gait under the other limits.
     """
     tr = transcription or DirectCollocation()
     options = options or SolverOptions()
@@ -576,6 +578,24 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
         constraint_violation=float(max(viol.values())), violations=viol,
         grid=grid, refined=refined, objective=float(res["f"]),
         state_names=problem.model.state_names, cpu_time=cpu, decision=w)
+    if not success and problem.speed is not None and _allow_fallback:
+        # Diagnose: the fastest gait under the remaining limits. It says how far the
+        # required speed is from reach and is a valid gait to keep.
+        relaxed = dataclasses.replace(problem, objective="speed", speed=None)
+        best = solve_gait(relaxed, tr, options, initial_gait=initial_gait,
+                          warm_start=warm_start, resimulate_solution=False,
+                          refine=refine, _allow_fallback=False)
+        object.__setattr__(sol, "closest_feasible", best)
+        if best.success:
+            limits = [name for name, val in (("power budget", problem.power_budget),
+                                             ("actuator bound", problem.max_actuator),
+                                             ("amplitude bound", problem.max_amplitude))
+                      if val is not None]
+            msg = (f" The fastest gait under the {', '.join(limits) or 'bounds'} reaches "
+                   f"{best.mean_forward_velocity:.5g} m/s (mean power "
+                   f"{best.mean_power:.5g} W), so the required {problem.speed:.5g} m/s is "
+                   f"out of reach; that gait is kept in closest_feasible.")
+            object.__setattr__(sol, "message", sol.message + msg)
     if resimulate_solution:
         c0 = time.process_time()
         try:

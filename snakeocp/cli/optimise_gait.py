@@ -1,0 +1,121 @@
+"""``snakeocp optimise-gait``: the optimal periodic gait by direct collocation (IPOPT)."""
+
+from __future__ import annotations
+
+import math
+
+from ._common import add_json_flag, emit_json, info
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "optimise-gait", help="optimal periodic gait by direct collocation and IPOPT",
+        description="Optimise one gait period (free period) of either model by direct "
+                    "collocation with IPOPT: sinusoidal gait parameters (lateral, eel) or "
+                    "free-form joint motion, for speed, cost of transport or power, under "
+                    "joint amplitude, actuator and mean power limits. The result is "
+                    "re-simulated with IDAS from its initial state and compared.")
+    p.add_argument("--model", required=True, choices=["complex", "control-oriented"])
+    p.add_argument("--pattern", required=True, choices=["lateral", "eel", "free"],
+                   help="sinusoidal gait eq. (5)/(6) (alpha, omega, beta optimised) or "
+                        "free-form joint motion")
+    p.add_argument("--objective", required=True, choices=["speed", "cot", "power"],
+                   help="maximise mean forward velocity, minimise cost of transport "
+                        "(mean power / mean speed), or minimise mean power at --speed")
+    p.add_argument("--max-amplitude", type=float,
+                   help="bound on every |phi_i| (rad for complex, m for control-oriented)")
+    p.add_argument("--max-amplitude-deg", type=float,
+                   help="bound on every |phi_i| in degrees (complex model)")
+    p.add_argument("--max-actuator", type=float,
+                   help="bound on every actuator |u_i| [N m for complex, N for "
+                        "control-oriented]")
+    p.add_argument("--power-budget", type=float, help="bound on the mean power [W]")
+    p.add_argument("--speed", type=float,
+                   help="required mean forward velocity [m/s] (needed by --objective power)")
+    p.add_argument("--power", choices=["signed", "absolute"], default="signed",
+                   help="power convention: signed (negative power recovered, default) or "
+                        "absolute (|P|, no regeneration)")
+    p.add_argument("--omega-min", type=float, default=0.2, help="lowest omega [rad/s] (0.2)")
+    p.add_argument("--omega-max", type=float, default=20.0, help="highest omega [rad/s] (20)")
+    p.add_argument("--links", type=int, default=10, help="number of links N (default 10)")
+    p.add_argument("--kp", type=float, default=200.0, help="PD gain k_p (default 200)")
+    p.add_argument("--kd", type=float, default=50.0, help="PD gain k_d (default 50)")
+    p.add_argument("--params", metavar="FILE",
+                   help="coefficient file (TOML or JSON) in place of the model's preset")
+    p.add_argument("--intervals", type=int, default=20,
+                   help="collocation intervals over the period (default 20)")
+    p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
+    p.add_argument("--scheme", choices=["radau", "legendre"], default="radau")
+    p.add_argument("--max-iter", type=int, default=500, help="IPOPT iterations (default 500)")
+    p.add_argument("--tol", type=float, default=1e-8, help="IPOPT tolerance (default 1e-8)")
+    p.add_argument("--out", metavar="FILE",
+                   help="write the optimal period (refined grid) as CSV or JSON; for "
+                        "--pattern free the default is optimal_gait_free.csv")
+    p.add_argument("--no-resimulate", action="store_true",
+                   help="skip the IDAS re-simulation of the result")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..coefficients import load_params
+    from ..gaits import JointPD
+    from ..models import make_model
+    from ..ocp import DirectCollocation, GaitProblem, SolverOptions, solve_gait
+    from ..params import ComplexParams, ControlOrientedParams
+
+    if args.links < 2:
+        raise ValueError(f"--links must be an integer >= 2, got {args.links}")
+    if args.max_amplitude is not None and args.max_amplitude_deg is not None:
+        raise ValueError("give --max-amplitude or --max-amplitude-deg, not both")
+    max_amp = args.max_amplitude
+    if args.max_amplitude_deg is not None:
+        if args.model != "complex":
+            raise ValueError("--max-amplitude-deg applies to the complex model only (the "
+                             "control-oriented joints are lengths in m)")
+        max_amp = math.radians(args.max_amplitude_deg)
+    if args.params:
+        params = load_params(args.params, args.model, n_links=args.links)
+    else:
+        params = (ComplexParams.paper(args.links) if args.model == "complex"
+                  else ControlOrientedParams.paper(args.links))
+    model = make_model(args.model, params)
+    problem = GaitProblem(
+        model, pattern=args.pattern, objective=args.objective, max_amplitude=max_amp,
+        max_actuator=args.max_actuator, power_budget=args.power_budget, speed=args.speed,
+        power=args.power, frequency_bounds=(args.omega_min, args.omega_max),
+        controller=JointPD(args.kp, args.kd, "acceleration"))
+    transcription = DirectCollocation(args.intervals, args.degree, args.scheme)
+    options = SolverOptions(max_iter=args.max_iter, tol=args.tol)
+    info(f"optimise-gait: {model.name}, N = {model.n_links}, {args.pattern}, objective "
+         f"{args.objective}, {transcription.intervals} intervals of degree "
+         f"{transcription.degree} ({transcription.scheme})")
+    sol = solve_gait(problem, transcription, options,
+                     resimulate_solution=not args.no_resimulate)
+    summary = sol.to_dict()
+    out = args.out or ("optimal_gait_free.csv" if args.pattern == "free" else None)
+    if out:
+        path = sol.save_trajectory(out)
+        summary["trajectory_file"] = str(path)
+        info(f"wrote {path}")
+    if sol.success:
+        info(sol.message)
+    else:
+        info(f"optimise-gait: {sol.message}")
+    unit = model.joint_unit
+    if sol.alpha is not None:
+        amp = (f"{math.degrees(sol.alpha):.4f} deg" if unit == "rad"
+               else f"{sol.alpha:.5f} m")
+        info(f"alpha = {amp}, omega = {math.degrees(sol.omega):.3f} deg/s, beta = "
+             f"{math.degrees(sol.beta):.3f} deg")
+    info(f"period {sol.period:.4f} s, mean forward velocity "
+         f"{sol.mean_forward_velocity:.6f} m/s, mean power {sol.mean_power:.6f} W, "
+         f"cost of transport {sol.cost_of_transport:.5f} J/m")
+    if sol.resimulation is not None:
+        rs = sol.resimulation
+        info(f"IDAS re-simulation: mean forward velocity {rs.mean_forward_velocity:.6f} "
+             f"m/s (relative difference {rs.velocity_error:.2e}), state error "
+             f"{rs.state_error:.2e}")
+    if args.json:
+        emit_json(summary)
+    return 0 if sol.success else 1
