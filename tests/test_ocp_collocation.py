@@ -1,0 +1,53 @@
+"""The collocation tables: exactness of the derivative, end-value and quadrature."""
+
+import numpy as np
+import pytest
+
+from snakeocp.ocp import DirectCollocation, SolverOptions
+
+
+@pytest.mark.parametrize("scheme", ["radau", "legendre"])
+@pytest.mark.parametrize("degree", [1, 2, 3, 4, 5])
+def test_tables_exact_on_polynomials(scheme, degree):
+    tr = DirectCollocation(4, degree, scheme)
+    C, D, B = tr.tables()
+    nodes, pts = tr.nodes, tr.points
+    # the state basis reproduces any polynomial of degree d: derivative and end value
+    for k in range(degree + 1):
+        vals = nodes**k
+        deriv = k * pts ** (k - 1) if k > 0 else np.zeros_like(pts)
+        np.testing.assert_allclose(vals @ C, deriv, atol=1e-11)
+        np.testing.assert_allclose(vals @ D, 1.0, atol=1e-12)
+    # quadrature order: Radau exact to degree 2d-2, Legendre to 2d-1 ...
+    exact_to = 2 * degree - 2 if scheme == "radau" else 2 * degree - 1
+    for k in range(exact_to + 1):
+        assert B @ pts**k == pytest.approx(1.0 / (k + 1), abs=1e-12)
+    # ... and not one degree beyond (so the test would see a wrong table)
+    k = exact_to + 1
+    assert abs(B @ pts**k - 1.0 / (k + 1)) > 1e-6
+
+
+def test_radau_ends_at_the_interval_end():
+    tr = DirectCollocation(3, 3, "radau")
+    assert tr.points[-1] == pytest.approx(1.0)
+    np.testing.assert_allclose(tr.tables()[1], [0, 0, 0, 1], atol=1e-12)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(intervals=1), r"intervals must be an integer in \[2, 2000\]"),
+    (dict(degree=0), r"degree must be an integer in \[1, 9\]"),
+    (dict(degree=2.5), "degree must be an integer"),
+    (dict(scheme="euler"), "scheme must be one of"),
+])
+def test_transcription_rejects_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        DirectCollocation(**kwargs)
+
+
+def test_solver_options_rejected_and_passed():
+    with pytest.raises(ValueError, match=r"tol must be in \(0, 1\)"):
+        SolverOptions(tol=0.0)
+    with pytest.raises(ValueError, match="max_iter must be an integer >= 0"):
+        SolverOptions(max_iter=-1)
+    opts = SolverOptions(max_iter=7, extra={"acceptable_iter": 3}).to_casadi()
+    assert opts["ipopt"]["max_iter"] == 7 and opts["ipopt"]["acceptable_iter"] == 3

@@ -1,0 +1,217 @@
+"""Gait optimisation by direct collocation: physics and numerics checks.
+
+Fast tests use N = 4 links and few intervals; the N = 10 and brute-force checks
+are marked slow (``--runslow``).
+"""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from snakeocp.gaits import Gait
+from snakeocp.models import make_model
+from snakeocp.ocp import DirectCollocation, GaitProblem, SolverOptions, solve_gait
+from snakeocp.params import ComplexParams, ControlOrientedParams
+from snakeocp.scenarios import PAPER_AMPLITUDE
+from snakeocp.simulate import simulate
+
+N = 4
+AMP = {"control-oriented": 0.05, "complex": math.radians(20.0)}
+
+
+@pytest.fixture(scope="module")
+def models():
+    return {"control-oriented": make_model("control-oriented", ControlOrientedParams.paper(N)),
+            "complex": make_model("complex", ComplexParams.paper(N))}
+
+
+def paper_gait_steady(model, pattern="lateral", periods=14):
+    """Mean speed and power of the paper's gait over its last simulated period."""
+    gait = Gait(pattern, PAPER_AMPLITUDE[model.name], math.radians(120), math.radians(40))
+    T = gait.period
+    traj = simulate(model, gait, timepts=np.linspace(0, periods * T, periods * 200 + 1))
+    w = ((periods - 1) * T, periods * T)
+    return traj.mean_forward_velocity(w), traj.mean_power(w)
+
+
+@pytest.fixture(scope="module")
+def co_speed(models):
+    """Fastest lateral gait of the control-oriented model at the paper gait's power."""
+    m = models["control-oriented"]
+    U0, P0 = paper_gait_steady(m)
+    prob = GaitProblem(m, "lateral", "speed", max_amplitude=AMP[m.name], power_budget=P0)
+    return prob, solve_gait(prob, DirectCollocation(12, 3)), U0, P0
+
+
+def test_speed_optimum_beats_paper_gait_and_resimulates(co_speed):
+    prob, sol, U0, P0 = co_speed
+    assert sol.success, sol.message
+    # the paper gait is feasible (same power, smaller amplitude): the optimum is faster
+    assert sol.mean_forward_velocity > U0 * 1.01
+    # the budget binds: more power would buy more speed
+    assert sol.mean_power == pytest.approx(P0, rel=1e-6)
+    # IDAS from the collocation initial state reproduces speed and power
+    rs = sol.resimulation
+    assert rs.status == "success"
+    assert rs.velocity_error < 1e-4
+    assert rs.power_error < 1e-4
+    assert rs.periodicity_error < 1e-3
+    # a zero-offset sinusoid swims straight (mirror symmetry over half a period)
+    assert abs(sol.heading_change) < 1e-8
+    assert np.max(np.abs(sol.grid.joint_coordinates)) <= AMP[prob.model.name] * (1 + 1e-4)
+
+
+def test_speed_and_power_problems_are_dual(co_speed, models):
+    """Min power at the max speed reached with budget P0 costs P0 (same optimum)."""
+    prob, sol, _, P0 = co_speed
+    dual = GaitProblem(prob.model, "lateral", "power", max_amplitude=prob.max_amplitude,
+                       speed=sol.mean_forward_velocity)
+    sd = solve_gait(dual, DirectCollocation(12, 3), warm_start=sol, resimulate_solution=False)
+    assert sd.success, sd.message
+    assert sd.mean_power == pytest.approx(P0, rel=1e-4)
+    assert sd.omega == pytest.approx(sol.omega, rel=1e-3)
+    assert sd.beta == pytest.approx(sol.beta, rel=1e-3)
+
+
+def test_refinement_converges(models):
+    """Radau with 3 points is of order 2d - 1 = 5: each halving of the interval
+    divides the change of the optimum by about 2^5 = 32 (we ask for > 16)."""
+    m = models["control-oriented"]
+    prob = GaitProblem(m, "lateral", "speed", max_amplitude=0.05, power_budget=0.1)
+    U = [solve_gait(prob, DirectCollocation(k, 3), resimulate_solution=False)
+         .mean_forward_velocity for k in (4, 8, 16, 32)]
+    d = np.abs(np.diff(U))
+    assert d[0] / d[1] > 16 and d[1] / d[2] > 16
+
+
+def test_radau_and_legendre_agree(co_speed):
+    prob, sol, _, _ = co_speed
+    leg = solve_gait(prob, DirectCollocation(12, 3, "legendre"), resimulate_solution=False)
+    assert leg.success, leg.message
+    assert leg.mean_forward_velocity == pytest.approx(sol.mean_forward_velocity, rel=1e-5)
+    assert leg.omega == pytest.approx(sol.omega, rel=1e-4)
+
+
+def test_free_form_at_least_as_fast_as_sinusoid(co_speed):
+    prob, sol, _, P0 = co_speed
+    free = GaitProblem(prob.model, "free", "speed", max_amplitude=prob.max_amplitude,
+                       power_budget=P0)
+    sf = solve_gait(free, DirectCollocation(12, 3), warm_start=sol)
+    assert sf.success, sf.message
+    # the sinusoid is (up to the PD transient) a free-form gait: free-form is no worse
+    assert sf.mean_forward_velocity >= sol.mean_forward_velocity * (1 - 1e-6)
+    assert sf.mean_power <= P0 * (1 + 1e-6)
+    assert abs(sf.heading_change) < 1e-7                 # imposed, not free
+    assert sf.resimulation.status == "success"
+    assert sf.resimulation.velocity_error < 1e-2
+
+
+def test_complex_model_speed(models):
+    m = models["complex"]
+    U0, P0 = paper_gait_steady(m)
+    prob = GaitProblem(m, "lateral", "speed", max_amplitude=AMP["complex"], power_budget=P0)
+    sol = solve_gait(prob, DirectCollocation(10, 3))
+    assert sol.success, sol.message
+    assert sol.mean_forward_velocity > U0
+    assert sol.resimulation.velocity_error < 1e-4
+
+
+def test_cost_of_transport_at_required_speed(models):
+    m = models["control-oriented"]
+    prob = GaitProblem(m, "eel", "cot", max_amplitude=0.05, speed=0.05)
+    sol = solve_gait(prob, DirectCollocation(10, 3), resimulate_solution=False)
+    assert sol.success, sol.message
+    assert sol.mean_forward_velocity >= 0.05 * (1 - 1e-6)
+    assert sol.cost_of_transport == pytest.approx(sol.mean_power / sol.mean_forward_velocity)
+
+
+def test_absolute_power_costs_more(models):
+    m = models["control-oriented"]
+    kw = dict(max_amplitude=0.05, speed=0.08)
+    s = solve_gait(GaitProblem(m, "lateral", "power", **kw), DirectCollocation(10, 3),
+                   resimulate_solution=False)
+    a = solve_gait(GaitProblem(m, "lateral", "power", power="absolute", **kw),
+                   DirectCollocation(10, 3), resimulate_solution=False)
+    assert s.success and a.success
+    # |P| >= P pointwise, so the optimum of the absolute convention is no cheaper
+    assert a.mean_absolute_power >= s.mean_power * (1 - 1e-6)
+
+
+def test_actuator_bound_holds(models):
+    m = models["control-oriented"]
+    free_sol = solve_gait(GaitProblem(m, "lateral", "speed", max_amplitude=0.05,
+                                      power_budget=0.2), DirectCollocation(10, 3),
+                          resimulate_solution=False)
+    umax = 0.5 * free_sol.max_abs_actuator
+    sol = solve_gait(GaitProblem(m, "lateral", "speed", max_amplitude=0.05, power_budget=0.2,
+                                 max_actuator=umax), DirectCollocation(10, 3))
+    assert sol.success, sol.message
+    assert sol.max_abs_actuator <= umax * (1 + 1e-6)
+    assert sol.mean_forward_velocity < free_sol.mean_forward_velocity
+
+
+def test_infeasible_speed_gives_a_message_not_a_traceback(models):
+    m = models["control-oriented"]
+    prob = GaitProblem(m, "lateral", "power", max_amplitude=0.05, power_budget=0.02,
+                       speed=0.3)
+    sol = solve_gait(prob, DirectCollocation(8, 3), SolverOptions(max_iter=150),
+                     resimulate_solution=False)
+    assert not sol.success
+    assert sol.status in sol.message and "IPOPT" in sol.message
+    assert "out of reach" in sol.message
+    best = sol.closest_feasible
+    assert best is not None and best.success
+    assert best.mean_forward_velocity < 0.3
+    assert best.mean_power <= 0.02 * (1 + 1e-6)
+    assert sol.grid.x.shape[1] == m.n_x              # the last iterate is kept
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(objective="power"), "needs speed"),
+    (dict(pattern="crawl"), "pattern must be one of"),
+    (dict(objective="fast"), "objective must be one of"),
+    (dict(power_budget=-1.0), "power_budget must be > 0 W"),
+    (dict(max_amplitude=0.0), "max_amplitude must be > 0 m"),
+    (dict(frequency_bounds=(2.0, 1.0)), "frequency_bounds must satisfy"),
+    (dict(power="net"), "power must be one of"),
+])
+def test_problem_rejects_bad_input(models, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        GaitProblem(models["control-oriented"], **kwargs)
+
+
+def test_cli_json(tmp_path):
+    cmd = [sys.executable, "-m", "snakeocp", "optimise-gait", "--model", "control-oriented",
+           "--pattern", "free", "--objective", "speed", "--links", "4",
+           "--max-amplitude", "0.05", "--power-budget", "0.1", "--intervals", "8",
+           "--out", str(tmp_path / "free.csv"), "--json"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    for key in ("mean_forward_velocity", "mean_power", "cost_of_transport", "period",
+                "status", "iterations", "resimulation_velocity_error", "trajectory_file"):
+        assert key in out
+    assert out["alpha"] is None and (tmp_path / "free.csv").exists()
+    bad = subprocess.run([sys.executable, "-m", "snakeocp", "optimise-gait", "--model",
+                          "complex", "--pattern", "lateral", "--objective", "power"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "needs speed" in bad.stderr and not bad.stdout
+
+
+# ------------------------------------------------------------------------- slow
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["control-oriented", "complex"])
+def test_n10_beats_paper_and_resimulates(name):
+    prm = ComplexParams.paper(10) if name == "complex" else ControlOrientedParams.paper(10)
+    m = make_model(name, prm)
+    U0, P0 = paper_gait_steady(m)
+    amp = 0.05 if name == "control-oriented" else math.radians(20.0)
+    sol = solve_gait(GaitProblem(m, "lateral", "speed", max_amplitude=amp, power_budget=P0),
+                     DirectCollocation(20, 3))
+    assert sol.success, sol.message
+    assert sol.mean_forward_velocity > U0
+    assert sol.resimulation.velocity_error < 1e-4
