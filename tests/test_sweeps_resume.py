@@ -83,3 +83,37 @@ def test_half_written_last_line_is_dropped_and_recomputed(tmp_path):
     assert run.reused == 2 and run.computed == 1
     assert run.dataset.drop_vars("wall_time").identical(full.drop_vars("wall_time"))
     assert len(path.read_text().splitlines()) == 4
+
+
+def test_killing_a_process_pool_sweep_leaves_no_workers_and_resumes(tmp_path):
+    out = tmp_path / "pool.jsonl"
+    argv = list(SWEEP)
+    argv[argv.index("--workers") + 1] = "2"
+    cmd = [sys.executable, "-m", "snakeocp", "sweep", *argv, "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    try:
+        while len(_lines(out)) < 6:
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.time() < deadline, "the sweep did not start"
+            time.sleep(0.005)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+
+    def alive():
+        ps = subprocess.run(["ps", "-o", "stat=", "-g", str(proc.pid)],
+                            capture_output=True, text=True)
+        return [s for s in ps.stdout.split() if not s.startswith("Z")]
+
+    t0 = time.time()
+    while alive() and time.time() - t0 < 10:
+        time.sleep(0.2)
+    assert alive() == [], "worker processes outlived the killed sweep"
+    n_before = len(_records(out))
+    assert n_before < 36
+    resumed = subprocess.run(cmd + ["--json"], capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads(resumed.stdout)["reused"] == n_before
+    assert sorted(_records(out)) == list(range(36))

@@ -178,8 +178,18 @@ def _run_serial(spec, todo, record) -> None:
 def _warm_worker() -> None:
     """Process initializer: leave Ctrl-C to the parent (it stops the sweep and keeps
     what finished; a worker interrupted inside the integrator would instead report
-    a failed point) and import the model code before the first point."""
+    a failed point), exit when the parent dies, and import the model code before
+    the first point."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def exit_with_parent():
+        # a parent killed outright (SIGKILL) cannot shut the pool down: do not linger
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=exit_with_parent, daemon=True).start()
     from . import evaluate  # noqa: F401
 
 
