@@ -13,8 +13,10 @@ of decision variables:
 Power is the mechanical actuator power ``P = sum_i u_i phi_dot_i`` [W]. With
 ``power="signed"`` (default) negative power is energy recovered by the actuators
 and counted as such (the mean is the energy dissipated in the fluid per unit
-time on a periodic orbit); ``power="absolute"`` charges ``|P|`` (no
-regeneration), smoothed as ``sqrt(P^2 + eps^2)`` with ``eps = power_smoothing``.
+time on a periodic orbit); ``power="absolute"`` charges every actuator its
+``|u_i phi_dot_i|`` (no regeneration, no transfer between joints; the same as
+``Trajectory.mean_power(absolute=True)``), smoothed as ``sqrt(z^2 + eps^2) - eps``
+with ``eps = power_smoothing``.
 """
 
 from __future__ import annotations

@@ -116,7 +116,7 @@ class GaitSolution:
         period: T [s].
         mean_forward_velocity: [m/s] (collocation quadrature).
         mean_power: mean ``sum u_i phi_dot_i`` [W] (signed); ``mean_absolute_power``
-            the mean of its absolute value (smoothed as in the problem).
+            the mean of ``sum_i |u_i phi_dot_i|`` (smoothed as in the problem).
         cost_of_transport: mean power (the problem's convention) / mean forward
             velocity [J/m].
         max_abs_actuator: [N m or N]; max_abs_joint: [rad or m].

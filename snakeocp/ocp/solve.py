@@ -169,7 +169,10 @@ class _Transcribed:
             pows.append(pw)
             int_u += h * B[j] * fwd
             int_p += h * B[j] * pw
-            int_pabs += h * B[j] * ca.sqrt(pw**2 + eps**2)
+            # no regeneration: every actuator pays |u_i phi_dot_i| (as
+            # Trajectory.mean_power(absolute=True)), smoothed |z| ~ sqrt(z^2+eps^2)-eps
+            pj = uj * (S @ xj[nq:])
+            int_pabs += h * B[j] * ca.sum1(ca.sqrt(pj**2 + eps**2) - eps)
         xend = Xall @ ca.DM(D)
         eqs = ca.vertcat(*[ca.vec(z) for z in defects + residuals + pd])
         self.interval = ca.Function(
@@ -700,7 +703,9 @@ def resimulate(sol: GaitSolution, samples_per_interval: int = 20) -> Resimulatio
     dur = t[-1] - t[0]
     U = float(np.trapezoid(fwd, t) / dur)
     P = float(np.trapezoid(pw, t) / dur)
-    Pa = float(np.trapezoid(np.abs(pw), t) / dur)
+    S = model.joint_selector
+    joint_power = np.abs(Uu * (X[:, model.n_q:] @ S.T)).sum(axis=1)
+    Pa = float(np.trapezoid(joint_power, t) / dur)
     # states at the interval starts
     idx = np.arange(0, len(t), m)
     starts = sol.grid.x[np.arange(0, K * (d + 1) + 1, d + 1)]

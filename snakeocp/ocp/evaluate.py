@@ -1,0 +1,155 @@
+"""Gaits judged by simulation: steady-state metrics, brute-force grids, model transfer.
+
+These are the yardsticks for the collocation optimum: a grid of sinusoidal gaits
+each simulated with IDAS until its orbit has settled, scored under the same
+limits as a :class:`GaitProblem`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..gaits import Gait
+from ..scenarios import PAPER_AMPLITUDE
+from ..simulate import simulate
+from .problem import GaitProblem
+
+__all__ = ["steady_state_metrics", "grid_search", "GridResult", "transfer_gait",
+           "AMPLITUDE_EQUIVALENCE"]
+
+#: joint amplitude of the control-oriented model [m] per radian of the complex model
+#: that gives the same link angles: the paper's 0.043 m for 13.9 deg (Figs. 5-6)
+AMPLITUDE_EQUIVALENCE = PAPER_AMPLITUDE["control-oriented"] / PAPER_AMPLITUDE["complex"]
+
+
+def steady_state_metrics(problem: GaitProblem, gait: Gait, *, settle_time: float = 30.0,
+                         min_periods: int = 6, samples_per_period: int = 100) -> dict:
+    """Simulate ``gait`` from rest until settled and measure its last period.
+
+    Runs ``max(min_periods, ceil(settle_time / T) + 1)`` periods (the slowest
+    transient, surge, decays with a time constant of a few seconds for the paper's
+    coefficients) and returns the mean forward velocity, mean power (signed and
+    absolute), cost of transport, largest actuator value and heading change over the
+    last period.
+    """
+    T = gait.period
+    periods = max(min_periods, math.ceil(settle_time / T) + 1)
+    k = samples_per_period
+    timepts = np.linspace(0.0, periods * T, periods * k + 1)
+    traj = simulate(problem.model, gait, problem.controller, timepts=timepts,
+                    params=problem.params_vector, rtol=1e-8, atol=1e-8,
+                    raise_on_failure=False)
+    if not traj.success:
+        return {"success": False, "status": traj.status}
+    w = ((periods - 1) * T, periods * T)
+    U = traj.mean_forward_velocity(w)
+    P = traj.mean_power(w)
+    Pa = traj.mean_power(w, absolute=True)
+    last = traj.window_mask(w)
+    P_lim = P if problem.power == "signed" else Pa
+    return {"success": True, "mean_forward_velocity": U, "mean_power": P,
+            "mean_absolute_power": Pa, "cost_of_transport": P_lim / U if U > 0 else math.inf,
+            "max_abs_actuator": float(np.max(np.abs(traj.u[last]))),
+            "heading_change": float(traj.heading[last][-1] - traj.heading[last][0]),
+            "periods": periods}
+
+
+@dataclass(frozen=True)
+class GridResult:
+    """A brute-force grid over (alpha, omega, beta).
+
+    Attributes:
+        points: (M, 3) array of alpha, omega, beta.
+        metrics: one dict of :func:`steady_state_metrics` per point.
+        feasible: (M,) which points meet the problem's limits.
+        score: (M,) the problem's objective as a quantity to maximise (speed, or
+            minus cost of transport, or minus mean power); -inf where infeasible.
+        best: index of the best feasible point (-1 if none).
+        cpu_time: CPU seconds for the whole grid.
+    """
+
+    points: np.ndarray
+    metrics: list
+    feasible: np.ndarray
+    score: np.ndarray
+    best: int
+    cpu_time: float
+
+    @property
+    def best_point(self):
+        return None if self.best < 0 else self.points[self.best]
+
+    @property
+    def best_metrics(self):
+        return None if self.best < 0 else self.metrics[self.best]
+
+
+def _score(problem: GaitProblem, m: dict) -> tuple[bool, float]:
+    if not m.get("success"):
+        return False, -math.inf
+    P_lim = m["mean_power"] if problem.power == "signed" else m["mean_absolute_power"]
+    ok = True
+    if problem.power_budget is not None and P_lim > problem.power_budget:
+        ok = False
+    if problem.max_actuator is not None and m["max_abs_actuator"] > problem.max_actuator:
+        ok = False
+    if problem.speed is not None and m["mean_forward_velocity"] < problem.speed:
+        ok = False
+    if problem.objective == "speed":
+        val = m["mean_forward_velocity"]
+    elif problem.objective == "cot":
+        ok = ok and m["mean_forward_velocity"] > 0
+        val = -m["cost_of_transport"]
+    else:
+        val = -P_lim
+    return ok, (val if ok else -math.inf)
+
+
+def grid_search(problem: GaitProblem, alphas, omegas, betas, *, progress=None,
+                **metric_options) -> GridResult:
+    """Evaluate every (alpha, omega, beta) by simulation under ``problem``'s limits.
+
+    ``alphas`` must respect the amplitude bound (checked). ``progress(done, total)``
+    is called after each point.
+    """
+    if not problem.parametric:
+        raise ValueError("grid_search needs a parametric problem (pattern lateral or eel)")
+    a_lo, a_hi = problem.alpha_bounds()
+    alphas = np.asarray(alphas, dtype=float)
+    if np.any(alphas < a_lo) or np.any(alphas > a_hi * (1 + 1e-12)):
+        raise ValueError(f"alphas must lie in the amplitude bounds [{a_lo}, {a_hi}]")
+    pts = np.array(list(itertools.product(alphas, omegas, betas)), dtype=float)
+    metrics, feas, score = [], [], []
+    c0 = time.process_time()
+    for i, (a, w, b) in enumerate(pts):
+        m = steady_state_metrics(problem, Gait(problem.pattern, a, w, b), **metric_options)
+        ok, val = _score(problem, m)
+        metrics.append(m)
+        feas.append(ok)
+        score.append(val)
+        if progress is not None:
+            progress(i + 1, len(pts))
+    cpu = time.process_time() - c0
+    score = np.array(score)
+    best = int(np.argmax(score)) if np.any(np.isfinite(score)) else -1
+    return GridResult(pts, metrics, np.array(feas), score, best, cpu)
+
+
+def transfer_gait(gait: Gait, source: str, target: str) -> Gait:
+    """The same gait for another model: the amplitude converted with the paper's
+    equivalence (0.043 m <-> 13.9 deg, equal link angles), omega and beta kept."""
+    if source == target:
+        return gait
+    if source == "control-oriented" and target == "complex":
+        alpha = gait.amplitude / AMPLITUDE_EQUIVALENCE
+    elif source == "complex" and target == "control-oriented":
+        alpha = gait.amplitude * AMPLITUDE_EQUIVALENCE
+    else:
+        raise ValueError(f"models must be 'complex' or 'control-oriented', got "
+                         f"{source!r} -> {target!r}")
+    return Gait(gait.pattern, alpha, gait.frequency, gait.phase_shift, gait.offset)
