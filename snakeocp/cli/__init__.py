@@ -19,7 +19,7 @@ from ._config import ConfigError, add_config_option, parse_command, write_settin
 __all__ = ["main", "COMMANDS"]
 
 #: sub-command modules, in the order ``--help`` lists them
-COMMANDS = ["simulate", "reproduce", "animate", "sweep", "stability", "optimise-gait"]
+COMMANDS = ["simulate", "reproduce", "animate", "sweep", "stability", "optimise-gait", "calibrate"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,184 @@
+"""What a calibration found: values, costs, errors on held-out gaits, identifiability.
+
+Errors of a coefficient set on a run (the control-oriented model simulated with
+IDAS on the run's grid, joint amplitude and offset mapped by ``k``):
+
+* ``mean_forward_velocity_error_percent``: ``100 (v_co - v_ref) / v_ref`` for the
+  mean forward velocity over the run's velocity window (straight swimming);
+* ``orientation_rms_deg``: RMS over the run of the difference of the
+  *period-mean* orientations (trailing average over one gait period, from the
+  end of the first period): the complex model's orientation is the mean link
+  angle, which oscillates at the gait frequency, eq. (40f) has no such
+  oscillation for lateral undulation; ``orientation_rms_raw_deg`` compares the
+  orientations as they are;
+* ``cm_path_rms``, ``cm_path_max``, ``cm_path_final`` [m]: distance between the
+  two CM positions over the run, and ``cm_path_final_relative``, the final
+  distance over the reference path length.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..models import control_oriented_model
+from ..params import ControlOrientedParams
+from ..simulate import simulate
+from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun
+from .fit import COEFFICIENTS, CalibrationResult, period_filter_matrix
+
+__all__ = ["run_errors", "error_summary", "identifiability", "calibration_report",
+           "simulate_run", "CORRELATION_THRESHOLD"]
+
+#: |correlation| above which a pair of fitted quantities is reported as strongly correlated
+CORRELATION_THRESHOLD = 0.9
+
+
+def _kmap(amplitude_map, pattern):
+    if isinstance(amplitude_map, dict):
+        return float(amplitude_map[pattern])
+    return float(amplitude_map)
+
+
+def simulate_run(run: GaitRun, coefficients: dict, amplitude_map, n_links: int,
+                 rtol: float = 1e-8, atol: float = 1e-8):
+    """The control-oriented model on ``run``'s gait and grid (IDAS)."""
+    params = ControlOrientedParams.paper(n_links).replace(**coefficients)
+    model = control_oriented_model(params)
+    k = _kmap(amplitude_map, run.spec.pattern)
+    return simulate(model, run.spec.gait(k * run.spec.amplitude), run.spec.controller,
+                    timepts=run.t, params=params, rtol=rtol, atol=atol)
+
+
+def run_errors(run: GaitRun, traj, samples_per_period: int) -> dict:
+    """Errors of the trajectory ``traj`` against the reference ``run`` (see module doc)."""
+    spec = run.spec
+    T = spec.period
+    a, b = spec.velocity_window
+    mask = (run.t >= a * T - 1e-9) & (run.t <= b * T + 1e-9)
+    tt = run.t[mask]
+    v_ref = float(np.trapezoid(run.forward_velocity[mask], tt) / (tt[-1] - tt[0]))
+    v_co = float(np.trapezoid(traj.forward_velocity[mask], tt) / (tt[-1] - tt[0]))
+    A = period_filter_matrix(run.t.size, samples_per_period)
+    dh = traj.heading - run.heading
+    d = np.linalg.norm(traj.cm_position - run.cm_position, axis=1)
+    path_len = float(np.sum(np.linalg.norm(np.diff(run.cm_position, axis=0), axis=1)))
+    return {
+        "gait": spec.name, "pattern": spec.pattern, "role": spec.role,
+        "mean_forward_velocity_reference": v_ref,
+        "mean_forward_velocity_model": v_co,
+        "mean_forward_velocity_error_percent": 100.0 * (v_co - v_ref) / v_ref,
+        "orientation_rms_deg": math.degrees(float(np.sqrt(np.mean((A @ dh) ** 2)))),
+        "orientation_rms_raw_deg": math.degrees(float(np.sqrt(np.mean(dh ** 2)))),
+        "cm_path_rms": float(np.sqrt(np.mean(d ** 2))),
+        "cm_path_max": float(d.max()),
+        "cm_path_final": float(d[-1]),
+        "cm_path_final_relative": float(d[-1] / path_len) if path_len > 0 else float("nan"),
+        "status": traj.status,
+    }
+
+
+def error_summary(errors: list[dict]) -> dict:
+    """Worst and mean errors over runs."""
+    if not errors:
+        return {}
+    v = np.array([abs(e["mean_forward_velocity_error_percent"]) for e in errors])
+    o = np.array([e["orientation_rms_deg"] for e in errors])
+    return {"max_abs_velocity_error_percent": float(v.max()),
+            "mean_abs_velocity_error_percent": float(v.mean()),
+            "max_orientation_rms_deg": float(o.max()),
+            "mean_orientation_rms_deg": float(o.mean()),
+            "max_cm_path_final_relative": float(max(e["cm_path_final_relative"]
+                                                    for e in errors))}
+
+
+def evaluate(data: CalibrationData, runs, coefficients: dict, amplitude_map) -> dict:
+    errs = []
+    for run in runs:
+        traj = simulate_run(run, coefficients, amplitude_map, data.n_links)
+        errs.append(run_errors(run, traj, data.samples_per_period))
+    return {"gaits": errs, "summary": error_summary(errs)}
+
+
+def identifiability(result: CalibrationResult, threshold: float = CORRELATION_THRESHOLD) -> dict:
+    """Singular values of the weighted sensitivity, confidence intervals, correlations.
+
+    ``J = d r / d z`` is the sensitivity of the weighted residual to the free
+    log-quantities ``z = log(value / paper value)`` along the model (node states
+    follow ``z`` through the continuity constraints). The covariance
+    ``s^2 (J^T J)^{-1}``, ``s^2 = |r|^2 / (n_r - n_z)``, treats the residual as
+    white noise; model-structure error is neither white nor random, so the 95 %
+    intervals are indicative only.
+    """
+    prob = result.problem
+    names = list(result.free)
+    r, J = prob.sensitivity(result.z, result.nodes)
+    U, sv, Vt = np.linalg.svd(J, full_matrices=False)
+    nr, nz = J.shape
+    s2 = float(r @ r) / max(nr - nz, 1)
+    JTJ = J.T @ J
+    try:
+        cov = s2 * np.linalg.inv(JTJ)
+        std = np.sqrt(np.clip(np.diag(cov), 0, None))
+        corr = cov / np.outer(std, std)
+    except np.linalg.LinAlgError:
+        cov = std = corr = None
+    values = {**result.coefficients}
+    for name in names:
+        if name.startswith("amplitude_map"):
+            pat = name.removeprefix("amplitude_map_") if name != "amplitude_map" else None
+            values[name] = (result.amplitude_map[pat] if pat else
+                            next(iter(result.amplitude_map.values())))
+    intervals = {}
+    if std is not None:
+        for i, name in enumerate(names):
+            v = values[name]
+            intervals[name] = {"value": v, "log_std": float(std[i]),
+                               "ci95": [v * math.exp(-1.96 * std[i]), v * math.exp(1.96 * std[i])]}
+    pairs = []
+    if corr is not None:
+        for i in range(nz):
+            for j in range(i + 1, nz):
+                if abs(corr[i, j]) >= threshold:
+                    pairs.append({"pair": [names[i], names[j]], "correlation": float(corr[i, j])})
+    weakest = {names[i]: float(Vt[-1, i]) for i in range(nz)}
+    return {"names": names, "singular_values": sv.tolist(),
+            "condition_number": float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"),
+            "weakest_direction": weakest, "residual_variance": s2,
+            "confidence_intervals": intervals,
+            "correlation": corr.tolist() if corr is not None else None,
+            "strongly_correlated_pairs": pairs, "threshold": threshold}
+
+
+def calibration_report(result: CalibrationResult, data: CalibrationData, *,
+                       with_identifiability: bool = True, progress=None) -> dict:
+    """Everything a reader needs to judge a fit, in SI units (``_deg`` in degrees)."""
+    paper = {k: getattr(ControlOrientedParams.paper(data.n_links), k) for k in COEFFICIENTS}
+    train_runs = result.problem.runs
+    names = {r.spec.name for r in train_runs}
+    test_runs = [r for r in data.runs if r.spec.name not in names]
+    out = {
+        "coefficients": dict(result.coefficients),
+        "amplitude_map": result.amplitude_map_value(),
+        "paper_coefficients": paper,
+        "paper_amplitude_map": PAPER_AMPLITUDE_MAP,
+        "free": list(result.free),
+        "solver": {"success": result.success, "status": result.status,
+                   "iterations": result.iterations, "kept": result.kept,
+                   "wall_time": result.wall_time},
+        "cost": {"fitted": result.cost, "start": result.start_cost,
+                 "paper": result.problem.cost_at(paper, PAPER_AMPLITUDE_MAP)},
+        "settings": result.settings,
+    }
+    sets = {"fitted": (result.coefficients, result.amplitude_map),
+            "paper": (paper, PAPER_AMPLITUDE_MAP)}
+    for split, runs in (("train", train_runs), ("held_out", test_runs)):
+        out[split] = {}
+        for label, (c, k) in sets.items():
+            if progress:
+                progress(f"evaluating {label} coefficients on {split} gaits")
+            out[split][label] = evaluate(data, runs, c, k)
+    if with_identifiability:
+        out["identifiability"] = identifiability(result)
+    return out

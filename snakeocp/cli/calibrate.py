@@ -1,0 +1,133 @@
+"""``snakeocp calibrate``: fit the control-oriented coefficients to complex-model runs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from ._common import Progress, add_json_flag, emit_json, info
+
+COEFFS = ("c_t", "c_n", "mu_n", "lambda_1", "lambda_2", "lambda_3")
+
+
+def _fixed(text: str):
+    try:
+        name, value = text.split("=")
+        return name.strip(), float(value)
+    except ValueError:
+        raise ValueError(f"--fix must be NAME=VALUE, got {text!r}") from None
+
+
+def register(sub) -> None:
+    from ..calibration.data import GAIT_SETS
+    from ..calibration.fit import AMPLITUDE_MAP_MODES, FILTERS
+
+    p = sub.add_parser(
+        "calibrate", help="fit the control-oriented coefficients to complex-model runs",
+        description="Fit c_t, c_n, mu_n, lambda_1..3 (and the amplitude map from the complex "
+                    "model's joint angles to the control-oriented joint displacements) by "
+                    "multiple shooting with IPOPT.")
+    p.add_argument("--gait-set", choices=sorted(GAIT_SETS), default="default",
+                   help="the gaits to generate (ignored with an existing --data file)")
+    p.add_argument("--links", type=int, default=10, help="number of links N (default 10)")
+    p.add_argument("--samples-per-period", type=int, default=16,
+                   help="samples per gait period of the data grid (default 16)")
+    p.add_argument("--data", metavar="FILE.nc",
+                   help="calibration data: read it if it exists, else generate and save it")
+    p.add_argument("--free", default=",".join(COEFFS),
+                   help="comma-separated coefficients to fit (default all six)")
+    p.add_argument("--fix", action="append", type=_fixed, default=[], metavar="NAME=VALUE",
+                   help="fix a coefficient to VALUE (> 0); repeatable")
+    p.add_argument("--amplitude-map", choices=AMPLITUDE_MAP_MODES, default="shared",
+                   help="fit one map for all gaits (default), one per pattern, or keep it fixed")
+    p.add_argument("--amplitude-map-start", type=float,
+                   help="start (or fixed) amplitude map [m/rad] (default 0.043 m / 13.9 deg)")
+    p.add_argument("--start-factor", type=float, default=1.0,
+                   help="start every free coefficient at this multiple of the paper's value")
+    p.add_argument("--filter", choices=FILTERS, default="heading",
+                   help="compare period-mean orientation (default), period means of every "
+                        "channel, or everything as it is")
+    p.add_argument("--substeps", type=int, default=2, help="RK4 steps per sample (default 2)")
+    p.add_argument("--max-iter", type=int, default=200, help="IPOPT iteration limit")
+    p.add_argument("--hessian", choices=["exact", "gauss-newton"], default="exact")
+    p.add_argument("--bound-factor", type=float, default=30.0,
+                   help="keep each fitted value within this factor of the paper's (default 30)")
+    p.add_argument("--out", metavar="FILE", help="write the fitted coefficients (.toml or .json)")
+    p.add_argument("--no-identifiability", action="store_true",
+                   help="skip the sensitivity analysis")
+    p.add_argument("--verbose", action="store_true", help="show IPOPT's log (stderr is kept "
+                   "clean of it with --json)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..calibration.data import CalibrationData, gait_set, generate_data
+    from ..calibration.fit import fit
+    from ..calibration.report import calibration_report
+    from ..coefficients import save_coefficient_file
+    from ..params import ControlOrientedParams
+
+    free = tuple(s.strip() for s in args.free.split(",") if s.strip())
+    for name in free:
+        if name not in COEFFS:
+            raise ValueError(f"--free: unknown coefficient {name!r}; allowed: {list(COEFFS)}")
+    if not (math.isfinite(args.start_factor) and args.start_factor > 0):
+        raise ValueError(f"--start-factor must be > 0, got {args.start_factor}")
+    if args.out and Path(args.out).suffix.lower() not in (".toml", ".json"):
+        raise ValueError(f"--out must end in .toml or .json, got {args.out}")
+    if args.data and Path(args.data).exists():
+        data = CalibrationData.from_netcdf(args.data)
+        info(f"read {len(data.runs)} runs from {args.data}")
+    else:
+        specs = gait_set(args.gait_set)
+        prog = Progress("simulate complex model", enabled=True)
+        data = generate_data(specs, n_links=args.links,
+                             samples_per_period=args.samples_per_period,
+                             progress=lambda i, n, name: prog(i, n))
+        if args.data:
+            data.to_netcdf(args.data)
+            info(f"wrote {args.data}")
+    paper = ControlOrientedParams.paper(data.n_links).coefficients()
+    start = {k: v * (args.start_factor if k in free else 1.0) for k, v in paper.items()}
+    kstart = args.amplitude_map_start
+    if kstart is not None and args.start_factor != 1.0 and args.amplitude_map != "fixed":
+        kstart = kstart * args.start_factor
+    info(f"fitting {', '.join(free) or 'no coefficients'} "
+         f"(amplitude map: {args.amplitude_map}) to {len(data.train)} training gaits")
+    result = fit(data, free=free, start=start, fixed=dict(args.fix) or None,
+                 amplitude_map=args.amplitude_map, amplitude_map_start=kstart,
+                 filter=args.filter, substeps=args.substeps, max_iter=args.max_iter,
+                 hessian=args.hessian, bound_factor=args.bound_factor,
+                 verbose=args.verbose and not args.json)
+    info(f"IPOPT: {result.status} after {result.iterations} iterations "
+         f"({result.wall_time:.1f} s); kept: {result.kept}")
+    report = calibration_report(result, data, with_identifiability=not args.no_identifiability,
+                                progress=info)
+    coeffs = dict(result.coefficients)
+    if args.amplitude_map != "fixed":
+        kv = result.amplitude_map_value()
+        if isinstance(kv, dict):
+            coeffs.update({f"amplitude_map_{pat}": v for pat, v in kv.items()})
+        else:
+            coeffs["amplitude_map"] = kv
+    out = {"coefficients": coeffs, **{k: v for k, v in report.items() if k != "coefficients"}}
+    out["solver_status"] = result.status
+    out["success"] = result.success
+    if args.out:
+        path = save_coefficient_file(args.out, "control-oriented", coeffs)
+        out["coefficient_file"] = str(path)
+        info(f"wrote {path}")
+    if args.json:
+        emit_json(out)
+    else:
+        for k, v in coeffs.items():
+            info(f"  {k:>22s} = {v:.6g}")
+        for split in ("train", "held_out"):
+            for label in ("paper", "fitted"):
+                s = report[split][label]["summary"]
+                if s:
+                    info(f"  {split:>8s} {label:>6s}: max |velocity error| "
+                         f"{s['max_abs_velocity_error_percent']:.2f} %, max orientation RMS "
+                         f"{s['max_orientation_rms_deg']:.2f} deg")
+    return 0 if result.success else 1
