@@ -228,18 +228,20 @@ def bench_fig5(model_name, tol, repeats):
         sim.simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=tol, atol=tol)
         t_cold = time.perf_counter() - t0 + t_model
         setup = ins.setup_wall
-        walls, integ, totals = [], [], None
+        walls, cpus, integ, totals = [], [], [], None
         for _ in range(repeats):
             ins.reset()
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             traj = sim.simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=tol,
                                 atol=tol)
             walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
             w, totals = ins.totals()
             integ.append(w)
         F = ins.integrators[0].F
     nq = model.n_q
     t_warm = float(np.median(walls))
+    c_warm = float(np.median(cpus))
     t_integ = float(np.median(integ))
     linalg = _linear_algebra_estimate(F, totals)
 
@@ -249,13 +251,14 @@ def bench_fig5(model_name, tol, repeats):
 
     err_snake = float(np.max(np.abs(traj.cm_position[-1] - ref)))
     rhs = _baseline_rhs(model_name, params, sc.gait, sc.controller)
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     tb, xb, bstats = bn.simulate_baseline(rhs, sc.gait.offset.segments(0.0, sc.t_final),
                                           timepts, np.zeros(model.n_x), tol, tol)
     t_base_int = time.perf_counter() - t0
     t0 = time.perf_counter()
     ub = _baseline_torques(rhs, model_name, sc.gait, tb, xb)
     t_base_u = time.perf_counter() - t0
+    c_base = time.process_time() - c0
     # cost of one baseline right-hand side call
     x_probe = xb[len(xb) // 2]
     t0 = time.perf_counter()
@@ -313,6 +316,8 @@ def bench_fig5(model_name, tol, repeats):
         "baseline_wall_s": t_base_int + t_base_u,
         "baseline_rhs_calls": int(bstats["nfev"]), "baseline_rhs_call_s": t_rhs_call,
         "speedup": (t_base_int + t_base_u) / t_warm,
+        "snakeocp_cpu_s": c_warm, "baseline_cpu_s": c_base,
+        "speedup_cpu": c_base / c_warm,
         "speedup_states_only": t_base_int / t_integ,
         "speedup_cold": (t_base_int + t_base_u) / t_cold,
         "equal_accuracy": equal,
@@ -444,6 +449,7 @@ def main(argv=None) -> int:
         result[f"{key}_fig5"] = r
         result[f"{key}_fig5_speedup"] = r["speedup"]
         result[f"{key}_fig5_speedup_states_only"] = r["speedup_states_only"]
+        result[f"{key}_fig5_speedup_cpu"] = r["speedup_cpu"]
         result[f"{key}_fig5_speedup_cold"] = r["speedup_cold"]
         result[f"{key}_fig5_speedup_equal_accuracy"] = r["speedup_equal_accuracy"]
         b = r["breakdown"]
@@ -457,7 +463,8 @@ def main(argv=None) -> int:
             f"{r['final_position_baseline'][1]:.6f}) m\n"
             f"  agreement {r['final_position_difference_m']:.2e} m; errors against IDAS at 1e-11: "
             f"snakeocp {r['error_snakeocp_m']:.2e} m, baseline {r['error_baseline_m']:.2e} m\n"
-            f"  speed-up {r['speedup']:.1f}x (states only {r['speedup_states_only']:.1f}x, "
+            f"  speed-up {r['speedup']:.1f}x (CPU time {r['speedup_cpu']:.1f}x; states only "
+            f"{r['speedup_states_only']:.1f}x, "
             f"cold {r['speedup_cold']:.1f}x; at equal accuracy "
             f"{_fmt(r['speedup_equal_accuracy'])}x with snakeocp at tolerance "
             f"{r['equal_accuracy'] and r['equal_accuracy']['snakeocp_tol']})\n"
