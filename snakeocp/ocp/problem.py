@@ -65,6 +65,14 @@ class GaitProblem:
         controller: the joint PD (41) the parametric gaits run under; its gains
             set how the joints follow the reference (kind "acceleration" only).
         params: model coefficients (None: the model's preset).
+        smoothing: free-form only: weight of a penalty on the squared differences
+            of the commanded joint accelerations between successive collocation
+            points (normalised by their mean square at the warm start). Without it
+            the free-form optimum can chatter between collocation points, where
+            the quadrature of power does not see it (measured: the re-simulated
+            power was 50 times the collocation value on the complex model). On
+            a smooth gait the penalty is about ``smoothing (2 pi / (K d))^2`` of
+            the objective. 0 disables it.
         no_net_heading_change: constrain the heading to return to its initial
             value after one period (else it may turn by a free angle per period).
     """
@@ -83,6 +91,7 @@ class GaitProblem:
     controller: JointPD = field(default_factory=JointPD)
     params: object = None
     no_net_heading_change: bool = True
+    smoothing: float = 1e-2
 
     def __post_init__(self):
         if not isinstance(self.model, Model):
@@ -103,6 +112,8 @@ class GaitProblem:
                            _opt_positive("power_budget", self.power_budget, "W"))
         object.__setattr__(self, "speed", _opt_positive("speed", self.speed, "m/s"))
         check_positive("power_smoothing", self.power_smoothing, "W")
+        if not (math.isfinite(self.smoothing) and self.smoothing >= 0):
+            raise ValueError(f"smoothing must be >= 0, got {self.smoothing!r}")
         lo, hi = (check_finite("frequency_bounds", v) for v in self.frequency_bounds)
         if not 0 < lo < hi:
             raise ValueError(f"frequency_bounds must satisfy 0 < omega_min < omega_max "
@@ -150,4 +161,5 @@ class GaitProblem:
                 "phase_bounds": list(self.phase_bounds),
                 "controller": {"kp": self.controller.kp, "kd": self.controller.kd},
                 "no_net_heading_change": self.no_net_heading_change,
+                "smoothing": self.smoothing if self.pattern == "free" else None,
                 "joint_unit": self.model.joint_unit}

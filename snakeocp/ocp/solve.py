@@ -541,6 +541,13 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
         J = (nlp.P_obj / nlp.mean_u) / (p_scale / u_scale)
     else:
         J = nlp.P_obj / p_scale
+    if not problem.parametric and problem.smoothing > 0:
+        S = ca.DM(problem.model.joint_selector)
+        acc = S @ nlp.sym["Vc"]                                   # nu x K d
+        jumps = ca.horzcat(acc[:, 1:] - acc[:, :-1], acc[:, :1] - acc[:, -1:])
+        a0 = problem.model.joint_selector @ nlp.unpack(w0)["Vc"]
+        a_ref2 = max(float(np.mean(np.sum(a0**2, axis=0))), 1e-12)
+        J = J + problem.smoothing * ca.sumsqr(jumps) / (acc.shape[1] * a_ref2)
     c0 = time.process_time()
     solver = ca.nlpsol("gait_ocp", "ipopt", {"x": nlp.w, "f": J, "g": nlp.g},
                        options.to_casadi())
