@@ -215,3 +215,27 @@ def test_n10_beats_paper_and_resimulates(name):
     assert sol.success, sol.message
     assert sol.mean_forward_velocity > U0
     assert sol.resimulation.velocity_error < 1e-4
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["control-oriented", "complex"])
+def test_optimum_beats_a_simulated_grid(name):
+    """No grid point, simulated until settled, beats the collocation optimum under
+    the same limits (within 0.5 %), and the optimum costs less CPU than the grid."""
+    import time
+
+    from snakeocp.ocp import grid_search
+
+    prm = ComplexParams.paper(10) if name == "complex" else ControlOrientedParams.paper(10)
+    m = make_model(name, prm)
+    _, P0 = paper_gait_steady(m)
+    amp = 0.05 if name == "control-oriented" else math.radians(16.0)
+    prob = GaitProblem(m, "lateral", "speed", max_amplitude=amp, power_budget=P0)
+    grid = grid_search(prob, np.linspace(amp / 4, amp, 4), np.linspace(0.5, 5.0, 5),
+                       np.linspace(0.2, 1.5, 5))
+    c0 = time.process_time()
+    sol = solve_gait(prob, DirectCollocation(20, 3))
+    cpu = time.process_time() - c0
+    assert sol.success, sol.message
+    assert sol.mean_forward_velocity >= grid.best_metrics["mean_forward_velocity"] * 0.995
+    assert cpu < grid.cpu_time

@@ -29,7 +29,10 @@ class SolverOptions:
         objective_scale: the objective is divided by the warm start's value of the
             objective quantity times this factor (larger: smaller objective, more
             cautious steps).
-        expand: expand the MX graph to SX before solving (faster evaluation).
+        expand: expand the MX graph to SX before solving: faster evaluations, but the
+            SX Hessian takes seconds to build (N = 10, 20 intervals: total CPU 2.5 s
+            vs 2.1 s control-oriented, 7.0 s vs 3.7 s complex, measured), so off by
+            default.
         extra: further IPOPT options, passed through unchanged.
     """
 
@@ -43,7 +46,7 @@ class SolverOptions:
     mu_init: float = 1e-3
     print_level: int = 0
     objective_scale: float = 1.0
-    expand: bool = True
+    expand: bool = False
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
