@@ -335,7 +335,19 @@ def bench_fig5(model_name, tol, repeats):
 
 # --------------------------------------------------------------------- JIT
 def bench_jit(tol, repeats, plain_wall, plain_integ, flag="-O1"):
-    """Fig. 5 (complex) with the integrator's functions and the torque function JIT-compiled."""
+    """Fig. 5 (complex) with the integrator's functions and the torque function
+    JIT-compiled, in a private temporary folder (CasADi compiles in the current
+    directory) that is removed afterwards."""
+    cwd = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="snakeocp-jit-") as tmp:
+        os.chdir(tmp)
+        try:
+            return _bench_jit(tol, repeats, plain_wall, plain_integ, flag)
+        finally:
+            os.chdir(cwd)
+
+
+def _bench_jit(tol, repeats, plain_wall, plain_integ, flag):
     jit_opts = {"jit": True, "compiler": "shell", "jit_temp_suffix": True,
                 "jit_options": {"compiler": "gcc", "flags": [flag], "verbose": False}}
     sc = paper_scenario("fig5", "complex")
