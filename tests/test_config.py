@@ -161,3 +161,13 @@ def test_settings_go_beside_every_written_result_and_not_beside_inputs(tmp_path)
     assert saved["rtol"] == 1e-6 and saved["params"] == str(inp)
     assert saved["plot"] == [f"speed={fig}"]
     assert not (tmp_path / "coeffs.toml.settings.toml").exists()
+
+
+def test_keys_match_with_dashes_or_underscores_whatever_the_option_spelling(tmp_path):
+    p = argparse.ArgumentParser(prog="snakeocp toy")
+    p.add_argument("--out_dir")
+    p.add_argument("--max-iter", type=int)
+    path = _write(tmp_path, 'out-dir = "x"\nmax_iter = 3\n')
+    values, raw = load_config(path, p, "toy")
+    assert values == {"out_dir": "x", "max_iter": 3}
+    assert set(raw) == {"out_dir", "max-iter"}          # written back as the option is spelt

@@ -223,9 +223,10 @@ def load_config(path, parser, command: str) -> tuple[dict, dict]:
                           f"'snakeocp {command}'")
     actions = _settable_actions(parser)
     names = sorted(actions)
+    by_norm = {n.replace("_", "-"): n for n in names}     # dashes and underscores alike
     values, raw = {}, {}
     for key, value in data.items():
-        name = key.replace("_", "-")
+        name = by_norm.get(key.replace("_", "-"), key)
         if name not in actions:
             close = difflib.get_close_matches(name, names, n=1, cutoff=0.5)
             hint = f"; did you mean '{close[0]}'?" if close else ""
