@@ -29,7 +29,8 @@ from .params import ComplexParams, ControlOrientedParams
 
 __all__ = ["load_coefficient_file", "load_params", "save_coefficient_file"]
 
-_EXTRA_KEYS = {"amplitude_map", "amplitude_map_lateral", "amplitude_map_eel"}
+_EXTRA_KEYS = {"amplitude_map", "amplitude_map_lateral", "amplitude_map_eel",
+               "amplitude_exponent", "amplitude_exponent_lateral", "amplitude_exponent_eel"}
 
 
 def load_coefficient_file(path) -> dict:

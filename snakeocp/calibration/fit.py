@@ -54,7 +54,10 @@ from ..params import ControlOrientedParams
 from ..simulate import closed_loop_functions
 from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun
 
-__all__ = ["fit", "FitWeights", "CalibrationResult", "CalibrationProblem",
+#: the amplitude at which the amplitude map k is quoted: 13.9 deg, the paper's Figs. 5/6
+ALPHA_REF = math.radians(13.9)
+
+__all__ = ["fit", "DEFAULT_FREE", "FitWeights", "CalibrationResult", "CalibrationProblem",
            "COEFFICIENTS", "AMPLITUDE_MAP_MODES", "FILTERS", "body_vector_field", "joint_motion",
            "period_filter_matrix"]
 
@@ -278,16 +281,26 @@ class CalibrationProblem:
     substeps: int
     samples_per_period: int
     base: ControlOrientedParams
+    amplitude_power: bool = False
+    exponent_start: dict | None = None   # pattern -> gamma (default 1)
     _built: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        if self.exponent_start is None:
+            self.exponent_start = {pat: 1.0 for pat in self._patterns()}
 
     # ---- decision variables of the coefficients
     @property
     def map_names(self) -> tuple[str, ...]:
         if self.amplitude_map == "shared":
-            return ("amplitude_map",)
-        if self.amplitude_map == "per-pattern":
-            return tuple(f"amplitude_map_{pat}" for pat in self._patterns())
-        return ()
+            names = ("amplitude_map",)
+        elif self.amplitude_map == "per-pattern":
+            names = tuple(f"amplitude_map_{pat}" for pat in self._patterns())
+        else:
+            return ()
+        if self.amplitude_power:
+            names += tuple(n.replace("amplitude_map", "amplitude_exponent") for n in names)
+        return names
 
     @property
     def theta_names(self) -> tuple[str, ...]:
@@ -301,24 +314,31 @@ class CalibrationProblem:
         """z = log(value / scale): the paper's value for each coefficient."""
         if name.startswith("amplitude_map"):
             return PAPER_AMPLITUDE_MAP
+        if name.startswith("amplitude_exponent"):
+            return 1.0
         return getattr(ControlOrientedParams.paper(self.base.n_links), name)
 
-    def z_from(self, coefficients: dict, amplitude_map: dict) -> np.ndarray:
-        """``z`` from coefficient values and the amplitude map ``{pattern: k}``."""
+    def z_from(self, coefficients: dict, amplitude_map: dict,
+               exponents: dict | None = None) -> np.ndarray:
+        """``z`` from coefficient values, the amplitude map ``{pattern: k}`` and the
+        exponents ``{pattern: gamma}``."""
+        exponents = exponents or self.exponent_start
         out = [math.log(coefficients[name] / self.reference_scale(name)) for name in self.free]
-        if self.amplitude_map == "shared":
-            ks = {float(amplitude_map[pat]) for pat in self._patterns()}
-            if len(ks) != 1:
-                raise ValueError(f"a shared amplitude map needs one start value, got "
-                                 f"{amplitude_map}")
-            out.append(math.log(ks.pop() / PAPER_AMPLITUDE_MAP))
-        elif self.amplitude_map == "per-pattern":
-            out += [math.log(float(amplitude_map[pat]) / PAPER_AMPLITUDE_MAP)
-                    for pat in self._patterns()]
+        for values, scale in ((amplitude_map, PAPER_AMPLITUDE_MAP), (exponents, 1.0)):
+            if scale == 1.0 and not self.amplitude_power:
+                break
+            if self.amplitude_map == "shared":
+                ks = {float(values[pat]) for pat in self._patterns()}
+                if len(ks) != 1:
+                    raise ValueError(f"a shared amplitude map needs one start value, got "
+                                     f"{values}")
+                out.append(math.log(ks.pop() / scale))
+            elif self.amplitude_map == "per-pattern":
+                out += [math.log(float(values[pat]) / scale) for pat in self._patterns()]
         return np.array(out, dtype=float)
 
     def decode(self, z) -> tuple[dict, dict]:
-        """(coefficients, amplitude map per pattern) from ``z``."""
+        """(coefficients, amplitude map per pattern) from ``z`` (see :meth:`exponents`)."""
         z = np.asarray(z, dtype=float).ravel()
         coeffs = dict(self.values)
         for i, name in enumerate(self.free):
@@ -331,6 +351,26 @@ class CalibrationProblem:
             for i, pat in enumerate(self._patterns()):
                 kmap[pat] = PAPER_AMPLITUDE_MAP * math.exp(z[j + i])
         return coeffs, kmap
+
+    def exponents(self, z) -> dict:
+        """The amplitude exponents gamma per pattern from ``z``."""
+        z = np.asarray(z, dtype=float).ravel()
+        if not self.amplitude_power or self.amplitude_map == "fixed":
+            return dict(self.exponent_start)
+        j = len(self.free) + len(self.map_names) // 2
+        if self.amplitude_map == "shared":
+            return {pat: math.exp(z[j]) for pat in self._patterns()}
+        return {pat: math.exp(z[j + i]) for i, pat in enumerate(self._patterns())}
+
+    def multiplier(self, run: GaitRun, kmap: dict, gmap: dict | None = None):
+        """Joint-displacement amplitude per rad of ``run``'s alpha:
+        ``k (alpha / alpha_ref)^(gamma - 1)``, alpha_ref = 13.9 deg."""
+        gmap = gmap or self.exponent_start
+        pat = run.spec.pattern
+        ratio = math.log(run.spec.amplitude / ALPHA_REF)
+        return kmap[pat] * ca.exp((gmap[pat] - 1) * ratio) if isinstance(
+            kmap[pat], (ca.SX, ca.MX)) or isinstance(gmap[pat], (ca.SX, ca.MX)) else (
+            kmap[pat] * math.exp((gmap[pat] - 1) * ratio))
 
     def _p_sym(self, z):
         """Symbolic model parameter vector and per-pattern k from symbolic z."""
@@ -351,7 +391,14 @@ class CalibrationProblem:
                  for i, pat in enumerate(self._patterns())}
         else:
             k = {pat: self.amplitude_start[pat] for pat in self._patterns()}
-        return ca.vertcat(*entries), k
+        gam = dict(self.exponent_start)
+        if self.amplitude_power and self.amplitude_map != "fixed":
+            j = nf + len(self.map_names) // 2
+            if self.amplitude_map == "shared":
+                gam = {pat: ca.exp(z[j]) for pat in self._patterns()}
+            else:
+                gam = {pat: ca.exp(z[j + i]) for i, pat in enumerate(self._patterns())}
+        return ca.vertcat(*entries), k, gam
 
     # ---- the NLP
     def _gait_arrays(self, run: GaitRun):
@@ -392,7 +439,7 @@ class CalibrationProblem:
         self._built[key] = (t, h, ju_steps, jn, Y, A)
         return self._built[key]
 
-    def _local_functions(self, pattern: str):
+    def _local_functions(self, run: GaitRun):
         """SX step and output Functions of the local copy ``zl`` of ``z``.
 
         Every shooting interval gets its own copy of ``z`` (tied to ``z`` by linear
@@ -400,7 +447,7 @@ class CalibrationProblem:
         one shared ``z`` every node would be coupled to every other and the
         Hessian's colouring would need as many directions as there are nodes.
         """
-        key = ("local", pattern)
+        key = ("local", run.spec.pattern, run.spec.amplitude)
         if key in self._built:
             return self._built[key]
         step = _step_function(self.model, self.substeps)
@@ -410,8 +457,8 @@ class CalibrationProblem:
         s, ju, h = ca.SX.sym("s", ns), ca.SX.sym("ju", nju), ca.SX.sym("h")
         jn = ca.SX.sym("jn", yfun.size1_in(1))
         zl = ca.SX.sym("zl", nz)
-        p, kmap = self._p_sym(zl)
-        k = kmap[pattern]
+        p, kmap, gmap = self._p_sym(zl)
+        k = self.multiplier(run, kmap, gmap)
         fs = ca.Function("step_local", [s, ju, zl, h], [step(s, ju, k, h, p)])
         fy = ca.Function("output_local", [s, jn, zl], [yfun(s, jn, k, p)])
         self._built[key] = (fs, fy)
@@ -429,7 +476,7 @@ class CalibrationProblem:
         for run in self.runs:
             t, h, ju, jn, Y, A = self._gait_arrays(run)
             K = t.size
-            fs, fy = self._local_functions(run.spec.pattern)
+            fs, fy = self._local_functions(run)
             W = ca.MX.sym(f"S_{len(nodes)}", ns, K - 1)
             Zc = ca.MX.sym(f"Z_{len(nodes)}", nz, K - 1)
             X = ca.horzcat(ca.DM.zeros(ns, 1), W)
@@ -462,7 +509,8 @@ class CalibrationProblem:
         for run in self.runs:
             t, h, ju, _, _, _ = self._gait_arrays(run)
             sim = step.mapaccum(t.size - 1)
-            S = np.array(sim(np.zeros(ns), ca.DM(ju), kmap[run.spec.pattern], h, p))
+            S = np.array(sim(np.zeros(ns), ca.DM(ju),
+                             self.multiplier(run, kmap, self.exponents(zval)), h, p))
             parts.append(S.ravel(order="F"))
             ties.append(np.tile(zval, t.size - 1))
         return np.concatenate(parts + ties) if parts else np.zeros(0)
@@ -482,11 +530,13 @@ class CalibrationProblem:
                            np.asarray(wval[off:off + ns * (K - 1)]).reshape(ns, K - 1,
                                                                              order="F")])
             off += ns * (K - 1)
-            y = np.array(yfun.map(K)(S, jn, kmap[run.spec.pattern], p))
+            y = np.array(yfun.map(K)(S, jn, self.multiplier(run, kmap, self.exponents(zval)),
+                                     p))
             out.append({"name": run.spec.name, "t": t, "y": y, "y_ref": Y, "states": S})
         return out
 
-    def fixed_copy(self, coefficients: dict, amplitude_map) -> "CalibrationProblem":
+    def fixed_copy(self, coefficients: dict, amplitude_map,
+                   exponents: dict | None = None) -> "CalibrationProblem":
         """The same runs with every coefficient and the map fixed to the given values."""
         if not isinstance(amplitude_map, dict):
             amplitude_map = {pat: float(amplitude_map) for pat in self._patterns()}
@@ -494,11 +544,12 @@ class CalibrationProblem:
                                   "fixed", {pat: float(amplitude_map[pat])
                                             for pat in self._patterns()},
                                   self.weights, self.filter, self.substeps,
-                                  self.samples_per_period, self.base)
+                                  self.samples_per_period, self.base, False,
+                                  dict(exponents) if exponents else None)
 
-    def cost_at(self, coefficients: dict, amplitude_map) -> float:
+    def cost_at(self, coefficients: dict, amplitude_map, exponents: dict | None = None) -> float:
         """Training cost of the given coefficients and map (forward RK4 runs, no fit)."""
-        prob = self.fixed_copy(coefficients, amplitude_map)
+        prob = self.fixed_copy(coefficients, amplitude_map, exponents)
         b = prob.build()
         f = ca.Function("cost", [b["z"], b["w"]], [b["cost"]])
         return float(f(np.zeros(0), prob.simulate_nodes(np.zeros(0))))
@@ -538,8 +589,10 @@ class CalibrationResult:
     Attributes:
         coefficients: c_t, c_n, mu_n, lambda_1, lambda_2, lambda_3 (free fitted,
             the others as fixed).
-        amplitude_map: joint-displacement amplitude per joint-angle amplitude,
-            per pattern [m/rad].
+        amplitude_map: joint-displacement amplitude per joint-angle amplitude at
+            alpha_ref = 13.9 deg, per pattern [m/rad].
+        amplitude_exponent: gamma per pattern: the control-oriented amplitude is
+            ``k alpha_ref (alpha/alpha_ref)^gamma`` (gamma = 1: a linear map).
         free: the names of the fitted quantities (coefficients and maps).
         success: IPOPT converged.
         status: IPOPT's return status, in words.
@@ -557,6 +610,7 @@ class CalibrationResult:
 
     coefficients: dict
     amplitude_map: dict
+    amplitude_exponent: dict
     free: tuple[str, ...]
     success: bool
     status: str
@@ -640,8 +694,17 @@ def _check_values(values: dict, what: str) -> dict:
     return out
 
 
-def fit(data: CalibrationData, *, free=COEFFICIENTS, start=None, fixed=None,
-        amplitude_map: str = "shared", amplitude_map_start=None, gaits=None,
+#: the coefficients fitted by default: eq. (40f) reads
+#: ``(1 + lambda_3) thetadd + lambda_1 thetad = lambda_2/(N-1) v_t ebar^T phi`` and
+#: theta feeds back into nothing else, so only ``lambda_1/(1+lambda_3)`` and
+#: ``lambda_2/(1+lambda_3)`` can be identified from any motion: lambda_3 is kept
+#: at its start value unless asked for
+DEFAULT_FREE = ("c_t", "c_n", "mu_n", "lambda_1", "lambda_2")
+
+
+def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
+        amplitude_map: str = "shared", amplitude_map_start=None,
+        amplitude_power: bool = False, gaits=None,
         weights: FitWeights | None = None, filter: str = "heading", substeps: int = 2,
         max_iter: int = 200, tol: float = 1e-10, hessian: str = "exact",
         bound_factor: float = 30.0,
@@ -651,7 +714,9 @@ def fit(data: CalibrationData, *, free=COEFFICIENTS, start=None, fixed=None,
 
     Args:
         data: reference runs (:class:`~.data.CalibrationData`).
-        free: the coefficients to fit (a subset of :data:`COEFFICIENTS`).
+        free: the coefficients to fit (a subset of :data:`COEFFICIENTS`; default
+            :data:`DEFAULT_FREE`, all but lambda_3, which eq. (40f) cannot
+            separate from lambda_1 and lambda_2).
         start: start values (a dict or :class:`ControlOrientedParams`; default the
             paper's); for coefficients not in ``free`` these are the fixed values.
         fixed: ``{name: value}`` fixed coefficients (removed from ``free``); values
@@ -660,6 +725,9 @@ def fit(data: CalibrationData, *, free=COEFFICIENTS, start=None, fixed=None,
             (one k per pattern, fitted) or ``"fixed"`` (k = ``amplitude_map_start``).
         amplitude_map_start: start (or fixed) value of k [m/rad], a number or
             ``{pattern: k}`` (default 0.043 m / 13.9 deg, the paper's pairing).
+        amplitude_power: also fit an exponent gamma (per map): the amplitude is
+            ``k alpha_ref (alpha/alpha_ref)^gamma`` with alpha_ref = 13.9 deg
+            (default False: gamma = 1, a linear map).
         gaits: names of the runs to fit (default every ``train`` run).
         weights: residual scales (:class:`FitWeights`).
         filter: ``"heading"`` (period-mean orientation, velocities as they are;
@@ -725,13 +793,17 @@ def fit(data: CalibrationData, *, free=COEFFICIENTS, start=None, fixed=None,
         raise ValueError("nothing to fit: every coefficient is fixed and amplitude_map='fixed'")
 
     model = control_oriented_model(base)
+    if amplitude_power and amplitude_map == "fixed":
+        raise ValueError("amplitude_power needs a fitted amplitude map ('shared' or "
+                         "'per-pattern')")
     problem = CalibrationProblem(model, runs, free, values, amplitude_map, kstart, weights,
-                                 filter, int(substeps), data.samples_per_period, base)
+                                 filter, int(substeps), data.samples_per_period, base,
+                                 bool(amplitude_power))
     wall0 = time.perf_counter()
     b = problem.build()
     z0 = problem.z_from(values, kstart)
     w0 = problem.simulate_nodes(z0)
-    if not np.all(np.isfinite(w0)):
+    if not np.all(np.isfinite(w0)) or np.max(np.abs(w0), initial=0.0) > 1e6:
         raise ValueError("the control-oriented model diverges at the start coefficients; "
                          "start closer to a physical value")
     nz, nw = z0.size, w0.size
@@ -791,6 +863,7 @@ def fit(data: CalibrationData, *, free=COEFFICIENTS, start=None, fixed=None,
                 "filter": filter, "substeps": int(substeps), "hessian": hessian,
                 "samples_per_period": data.samples_per_period, "max_iter": int(max_iter),
                 "tol": tol, "n_variables": int(nz + nw), "n_constraints": int(b["g"].shape[0])}
-    return CalibrationResult(coeffs, kmap, problem.theta_names, success, status,
+    return CalibrationResult(coeffs, kmap, problem.exponents(zs), problem.theta_names,
+                             success, status,
                              int(stats.get("iter_count", recorder.count)), cost, start_cost,
                              zs, time.perf_counter() - wall0, kept, problem, ws, settings)

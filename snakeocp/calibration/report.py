@@ -26,7 +26,7 @@ from ..models import control_oriented_model
 from ..params import ControlOrientedParams
 from ..simulate import simulate
 from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun
-from .fit import COEFFICIENTS, CalibrationResult, period_filter_matrix
+from .fit import ALPHA_REF, COEFFICIENTS, CalibrationResult, period_filter_matrix
 
 __all__ = ["run_errors", "error_summary", "identifiability", "calibration_report",
            "simulate_run", "CORRELATION_THRESHOLD"]
@@ -35,19 +35,29 @@ __all__ = ["run_errors", "error_summary", "identifiability", "calibration_report
 CORRELATION_THRESHOLD = 0.9
 
 
-def _kmap(amplitude_map, pattern):
-    if isinstance(amplitude_map, dict):
-        return float(amplitude_map[pattern])
-    return float(amplitude_map)
+def _per_pattern(value, pattern, default):
+    if value is None:
+        return default
+    if isinstance(value, dict):
+        return float(value[pattern])
+    return float(value)
+
+
+def joint_amplitude(alpha: float, pattern: str, amplitude_map, exponent=None) -> float:
+    """Control-oriented joint amplitude [m] for the complex model's alpha [rad]:
+    ``k alpha_ref (alpha/alpha_ref)^gamma`` (gamma = 1 unless given)."""
+    k = _per_pattern(amplitude_map, pattern, PAPER_AMPLITUDE_MAP)
+    g = _per_pattern(exponent, pattern, 1.0)
+    return k * ALPHA_REF * (alpha / ALPHA_REF) ** g
 
 
 def simulate_run(run: GaitRun, coefficients: dict, amplitude_map, n_links: int,
-                 rtol: float = 1e-8, atol: float = 1e-8):
+                 exponent=None, rtol: float = 1e-8, atol: float = 1e-8):
     """The control-oriented model on ``run``'s gait and grid (IDAS)."""
     params = ControlOrientedParams.paper(n_links).replace(**coefficients)
     model = control_oriented_model(params)
-    k = _kmap(amplitude_map, run.spec.pattern)
-    return simulate(model, run.spec.gait(k * run.spec.amplitude), run.spec.controller,
+    a = joint_amplitude(run.spec.amplitude, run.spec.pattern, amplitude_map, exponent)
+    return simulate(model, run.spec.gait(a), run.spec.controller,
                     timepts=run.t, params=params, rtol=rtol, atol=atol)
 
 
@@ -93,10 +103,11 @@ def error_summary(errors: list[dict]) -> dict:
                                                     for e in errors))}
 
 
-def evaluate(data: CalibrationData, runs, coefficients: dict, amplitude_map) -> dict:
+def evaluate(data: CalibrationData, runs, coefficients: dict, amplitude_map,
+             exponent=None) -> dict:
     errs = []
     for run in runs:
-        traj = simulate_run(run, coefficients, amplitude_map, data.n_links)
+        traj = simulate_run(run, coefficients, amplitude_map, data.n_links, exponent)
         errs.append(run_errors(run, traj, data.samples_per_period))
     return {"gaits": errs, "summary": error_summary(errs)}
 
@@ -117,37 +128,50 @@ def identifiability(result: CalibrationResult, threshold: float = CORRELATION_TH
     U, sv, Vt = np.linalg.svd(J, full_matrices=False)
     nr, nz = J.shape
     s2 = float(r @ r) / max(nr - nz, 1)
-    JTJ = J.T @ J
-    try:
-        cov = s2 * np.linalg.inv(JTJ)
-        std = np.sqrt(np.clip(np.diag(cov), 0, None))
+    rank_tol = sv[0] * 1e-8 if sv.size else 0.0
+    rank = int(np.sum(sv > rank_tol))
+    # covariance on the identifiable subspace (pseudo-inverse); a direction with a
+    # zero singular value has no finite interval
+    inv_sv2 = np.where(sv > rank_tol, 1.0 / np.where(sv > 0, sv, 1.0) ** 2, 0.0)
+    cov = s2 * (Vt.T * inv_sv2) @ Vt
+    std = np.sqrt(np.clip(np.diag(cov), 0, None))
+    null_dirs = [{names[i]: float(Vt[j, i]) for i in range(nz)} for j in range(rank, nz)]
+    in_null = np.zeros(nz, dtype=bool)
+    for j in range(rank, nz):
+        in_null |= np.abs(Vt[j]) > 1e-3
+    with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(std, std)
-    except np.linalg.LinAlgError:
-        cov = std = corr = None
     values = {**result.coefficients}
     for name in names:
-        if name.startswith("amplitude_map"):
-            pat = name.removeprefix("amplitude_map_") if name != "amplitude_map" else None
-            values[name] = (result.amplitude_map[pat] if pat else
-                            next(iter(result.amplitude_map.values())))
+        for stem, table in (("amplitude_map", result.amplitude_map),
+                            ("amplitude_exponent", result.amplitude_exponent)):
+            if name.startswith(stem):
+                pat = name.removeprefix(stem + "_") if name != stem else None
+                values[name] = table[pat] if pat else next(iter(table.values()))
     intervals = {}
-    if std is not None:
-        for i, name in enumerate(names):
-            v = values[name]
+    for i, name in enumerate(names):
+        v = values[name]
+        if in_null[i]:
+            intervals[name] = {"value": v, "log_std": float("inf"), "ci95": [0.0, float("inf")],
+                               "note": "not identifiable: it moves along a zero singular value"}
+        else:
             intervals[name] = {"value": v, "log_std": float(std[i]),
-                               "ci95": [v * math.exp(-1.96 * std[i]), v * math.exp(1.96 * std[i])]}
+                               "ci95": [v * math.exp(-1.96 * std[i]),
+                                        v * math.exp(1.96 * std[i])]}
     pairs = []
-    if corr is not None:
-        for i in range(nz):
-            for j in range(i + 1, nz):
-                if abs(corr[i, j]) >= threshold:
-                    pairs.append({"pair": [names[i], names[j]], "correlation": float(corr[i, j])})
+    for i in range(nz):
+        for j in range(i + 1, nz):
+            if in_null[i] or in_null[j]:
+                continue
+            if np.isfinite(corr[i, j]) and abs(corr[i, j]) >= threshold:
+                pairs.append({"pair": [names[i], names[j]], "correlation": float(corr[i, j])})
     weakest = {names[i]: float(Vt[-1, i]) for i in range(nz)}
     return {"names": names, "singular_values": sv.tolist(),
             "condition_number": float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"),
-            "weakest_direction": weakest, "residual_variance": s2,
+            "weakest_direction": weakest, "rank": rank,
+            "unidentifiable_directions": null_dirs, "residual_variance": s2,
             "confidence_intervals": intervals,
-            "correlation": corr.tolist() if corr is not None else None,
+            "correlation": np.where(np.isfinite(corr), corr, np.nan).tolist(),
             "strongly_correlated_pairs": pairs, "threshold": threshold}
 
 
@@ -161,6 +185,8 @@ def calibration_report(result: CalibrationResult, data: CalibrationData, *,
     out = {
         "coefficients": dict(result.coefficients),
         "amplitude_map": result.amplitude_map_value(),
+        "amplitude_exponent": dict(result.amplitude_exponent),
+        "alpha_ref": ALPHA_REF,
         "paper_coefficients": paper,
         "paper_amplitude_map": PAPER_AMPLITUDE_MAP,
         "free": list(result.free),
@@ -171,14 +197,14 @@ def calibration_report(result: CalibrationResult, data: CalibrationData, *,
                  "paper": result.problem.cost_at(paper, PAPER_AMPLITUDE_MAP)},
         "settings": result.settings,
     }
-    sets = {"fitted": (result.coefficients, result.amplitude_map),
-            "paper": (paper, PAPER_AMPLITUDE_MAP)}
+    sets = {"fitted": (result.coefficients, result.amplitude_map, result.amplitude_exponent),
+            "paper": (paper, PAPER_AMPLITUDE_MAP, None)}
     for split, runs in (("train", train_runs), ("held_out", test_runs)):
         out[split] = {}
-        for label, (c, k) in sets.items():
+        for label, (c, k, g) in sets.items():
             if progress:
                 progress(f"evaluating {label} coefficients on {split} gaits")
-            out[split][label] = evaluate(data, runs, c, k)
+            out[split][label] = evaluate(data, runs, c, k, g)
     if with_identifiability:
         out["identifiability"] = identifiability(result)
     return out

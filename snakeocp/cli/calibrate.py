@@ -34,14 +34,18 @@ def register(sub) -> None:
                    help="samples per gait period of the data grid (default 16)")
     p.add_argument("--data", metavar="FILE.nc",
                    help="calibration data: read it if it exists, else generate and save it")
-    p.add_argument("--free", default=",".join(COEFFS),
-                   help="comma-separated coefficients to fit (default all six)")
+    p.add_argument("--free", default=",".join(COEFFS[:5]),
+                   help="comma-separated coefficients to fit (default all but lambda_3: "
+                        "eq. (40f) fixes only lambda_1/(1+lambda_3) and lambda_2/(1+lambda_3))")
     p.add_argument("--fix", action="append", type=_fixed, default=[], metavar="NAME=VALUE",
                    help="fix a coefficient to VALUE (> 0); repeatable")
     p.add_argument("--amplitude-map", choices=AMPLITUDE_MAP_MODES, default="shared",
                    help="fit one map for all gaits (default), one per pattern, or keep it fixed")
     p.add_argument("--amplitude-map-start", type=float,
                    help="start (or fixed) amplitude map [m/rad] (default 0.043 m / 13.9 deg)")
+    p.add_argument("--amplitude-power", action="store_true",
+                   help="also fit an exponent gamma: amplitude = k alpha_ref (alpha/alpha_ref)^gamma, "
+                        "alpha_ref = 13.9 deg (default: linear map, gamma = 1)")
     p.add_argument("--start-factor", type=float, default=1.0,
                    help="start every free coefficient at this multiple of the paper's value")
     p.add_argument("--filter", choices=FILTERS, default="heading",
@@ -97,6 +101,7 @@ def run(args) -> int:
          f"(amplitude map: {args.amplitude_map}) to {len(data.train)} training gaits")
     result = fit(data, free=free, start=start, fixed=dict(args.fix) or None,
                  amplitude_map=args.amplitude_map, amplitude_map_start=kstart,
+                 amplitude_power=args.amplitude_power,
                  filter=args.filter, substeps=args.substeps, max_iter=args.max_iter,
                  hessian=args.hessian, bound_factor=args.bound_factor,
                  verbose=args.verbose and not args.json)
@@ -111,6 +116,12 @@ def run(args) -> int:
             coeffs.update({f"amplitude_map_{pat}": v for pat, v in kv.items()})
         else:
             coeffs["amplitude_map"] = kv
+        if args.amplitude_power:
+            ge = result.amplitude_exponent
+            if args.amplitude_map == "per-pattern":
+                coeffs.update({f"amplitude_exponent_{pat}": v for pat, v in ge.items()})
+            else:
+                coeffs["amplitude_exponent"] = next(iter(ge.values()))
     out = {"coefficients": coeffs, **{k: v for k, v in report.items() if k != "coefficients"}}
     out["solver_status"] = result.status
     out["success"] = result.success

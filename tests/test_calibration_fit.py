@@ -1,0 +1,138 @@
+"""The calibration fit: its closed loop, recovery of known coefficients, bad input."""
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from snakeocp.calibration import (PAPER_AMPLITUDE_MAP, GaitSpec, body_vector_field, fit,
+                                  generate_data, joint_motion)
+from snakeocp.gaits import N_GAIT_PARAMS, gait_parameter_vector
+from snakeocp.models import control_oriented_model
+from snakeocp.params import ControlOrientedParams
+from snakeocp.simulate import closed_loop_functions, simulate
+
+N = 5
+PAPER = ControlOrientedParams.paper(N)
+TRUE = PAPER.replace(c_t=0.45 * 1.3, c_n=5.0 * 0.8, mu_n=0.4 * 1.2, lambda_1=0.5 * 0.7,
+                     lambda_2=20 * 1.25, lambda_3=0.015)
+K_TRUE = 0.15
+KW = dict(periods=6, turns=((2, 4, 1 / 6),), velocity_window=(1.0, 2.0))
+SPECS = [GaitSpec("lat", "lateral", math.radians(20), **KW),
+         GaitSpec("eel", "eel", math.radians(25), math.radians(150), math.radians(50), **KW)]
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    """Data made by the control-oriented model itself with perturbed coefficients."""
+    return generate_data(SPECS, n_links=N, source="control-oriented", params=TRUE,
+                         amplitude_map=K_TRUE, rtol=1e-11, atol=1e-11)
+
+
+def test_body_vector_field_is_the_closed_loop_of_the_model():
+    """Two derivations of the closed loop under eq. (41) agree: the full KKT solve of
+    simulate.closed_loop_functions and the reduced one used by the fit."""
+    model = control_oriented_model(PAPER)
+    xdot = closed_loop_functions(model, "acceleration")["xdot"]
+    ubar = closed_loop_functions(model, "acceleration")["ubar"]
+    f = body_vector_field(model)
+    rng = np.random.default_rng(1)
+    J = list(range(N - 1))
+    R = [N - 1, N, N + 1]
+    nq = model.n_q
+    for _ in range(5):
+        x = rng.normal(scale=0.05, size=model.n_x)
+        g = gait_parameter_vector(SPECS[1].gait(0.04), SPECS[1].controller, N, 0.003)
+        p = PAPER.vector() * (1 + 0.5 * rng.random(PAPER.vector().size))
+        t = rng.random() * 5
+        full = np.array(xdot(t, x, g, p)).ravel()
+        ub = np.array(ubar(t, x, g, p)).ravel()
+        s = np.concatenate([x[R], x[[nq + i for i in R]]])
+        j = np.concatenate([x[J], x[[nq + i for i in J]], ub])
+        red = np.array(f(s, j, p)).ravel()
+        want = np.concatenate([full[R], full[[nq + i for i in R]]])
+        np.testing.assert_allclose(red, want, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(full[[nq + i for i in J]], ub, rtol=1e-10, atol=1e-12)
+
+
+def test_joint_motion_matches_the_simulated_joints():
+    """The closed-form joint motion of the PD law (41), across an offset switch."""
+    model = control_oriented_model(PAPER)
+    spec = SPECS[0]
+    gait = spec.gait(0.05)
+    t = spec.timepts(16)
+    tr = simulate(model, gait, spec.controller, timepts=t, rtol=1e-11, atol=1e-11)
+    phi, phid, _ = joint_motion(gait, spec.controller, t, N)
+    np.testing.assert_allclose(phi, tr.joint_coordinates, atol=1e-8)
+    np.testing.assert_allclose(phid, tr.joint_velocities, atol=1e-7)
+
+
+def _rel(result, names):
+    return {k: abs(result.coefficients[k] / getattr(TRUE, k) - 1) for k in names}
+
+
+FIVE = ("c_t", "c_n", "mu_n", "lambda_1", "lambda_2")
+
+
+@pytest.fixture(scope="module")
+def recovered(synthetic):
+    return fit(synthetic, free=FIVE, fixed={"lambda_3": TRUE.lambda_3}, filter="none",
+               substeps=8)
+
+
+def test_recovers_known_coefficients(recovered):
+    res = recovered
+    assert res.success, res.status
+    rel = _rel(res, FIVE)
+    assert max(rel.values()) < 1e-4, rel
+    assert abs(res.amplitude_map["lateral"] / K_TRUE - 1) < 1e-4
+    assert res.cost < 1e-6 * res.start_cost
+
+
+def test_poor_start_reaches_the_same_optimum(synthetic, recovered):
+    ref = recovered
+    start = {k: 3 * getattr(PAPER, k) for k in FIVE}
+    res = fit(synthetic, free=FIVE, start=start, fixed={"lambda_3": TRUE.lambda_3},
+              filter="none", substeps=8)
+    assert res.success, res.status
+    for k in FIVE:
+        assert res.coefficients[k] == pytest.approx(ref.coefficients[k], rel=1e-6)
+    assert res.amplitude_map["eel"] == pytest.approx(ref.amplitude_map["eel"], rel=1e-6)
+
+
+def test_lambda_3_only_enters_through_two_ratios(synthetic):
+    """With lambda_3 free the fit still matches the data, and what it recovers are
+    lambda_1/(1+lambda_3) and lambda_2/(1+lambda_3) (eq. 40f divided by 1+lambda_3)."""
+    res = fit(synthetic, free=FIVE + ("lambda_3",), filter="none", substeps=8)
+    c = res.coefficients
+    assert res.success, res.status
+    for name in ("lambda_1", "lambda_2"):
+        got = c[name] / (1 + c["lambda_3"])
+        want = getattr(TRUE, name) / (1 + TRUE.lambda_3)
+        assert got == pytest.approx(want, rel=1e-4)
+
+
+def test_bad_coefficients(synthetic):
+    with pytest.raises(ValueError, match="lambda_3.*> 0"):
+        fit(synthetic, fixed={"lambda_3": 0.0})
+    with pytest.raises(ValueError, match="c_n.*> 0"):
+        fit(synthetic, fixed={"c_n": -1.0})
+    with pytest.raises(ValueError, match="unknown"):
+        fit(synthetic, free=("c_x",))
+    with pytest.raises(ValueError, match="amplitude_map"):
+        fit(synthetic, amplitude_map="both")
+    with pytest.raises(ValueError, match="nothing to fit"):
+        fit(synthetic, free=(), amplitude_map="fixed")
+
+
+def test_unconverged_fit_reports_status_and_keeps_best_iterate(synthetic):
+    res = fit(synthetic, free=FIVE, filter="none", max_iter=2)
+    assert not res.success
+    assert "Maximum_Iterations" in res.status
+    assert "iterate" in res.kept
+    assert all(math.isfinite(v) and v > 0 for v in res.coefficients.values())
+    # the kept iterate satisfies the model and is no worse than the start
+    assert res.cost <= res.start_cost
+    start_paper = fit(synthetic, free=FIVE, filter="none", max_iter=0)
+    assert start_paper.cost == pytest.approx(start_paper.start_cost)
