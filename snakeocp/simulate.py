@@ -25,6 +25,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
+from .batch import batch_function
 from .gaits import N_GAIT_PARAMS, Gait, JointPD, gait_parameter_vector, symbolic_reference
 from .models.base import Model
 from .trajectory import Trajectory
@@ -277,10 +278,12 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
 def _make_trajectory(model, gait, controller, t, x, p, stats, status, extra) -> Trajectory:
     fns = closed_loop_functions(model, controller.kind)
     k = t.size
-    umap = fns["u"].map(k)
+    key = ("u_batch", controller.kind)
+    if key not in model._cache:
+        model._cache[key] = batch_function(fns["u"])
     G = np.tile(gait_parameter_vector(gait, controller, model.n_links, 0.0)[:, None], (1, k))
     G[3] = gait.offset(t)                       # the phi_0 row, sample by sample
-    u = np.array(umap(t[None, :], x.T, G, np.tile(p[:, None], (1, k)))).T
+    u = model._cache[key](t[None, :], x.T, G, p, k=k)[0].T
     out = model.evaluate_outputs(x, u, p)
     settings = {"model": model.name, "options": model.options, "gait": gait.to_dict(),
                 "controller": {"kp": controller.kp, "kd": controller.kd,

@@ -110,16 +110,17 @@ class Model:
 
     def evaluate_outputs(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> dict:
         """Outputs along a trajectory: x (K, n_x), u (K, N-1) -> dict of (K, ...) arrays."""
+        from ..batch import batch_function
+
         x = np.atleast_2d(x)
         u = np.atleast_2d(u)
         k = x.shape[0]
-        fmap = self._cache.get(("outputs_map", k))
-        if fmap is None:
-            fmap = self.outputs.map(k)
-            self._cache[("outputs_map", k)] = fmap
-        res = fmap(x.T, u.T, np.asarray(p))
-        return {name: np.array(val).T.squeeze() if np.array(val).shape[0] == 1
-                else np.array(val).T for name, val in zip(OUTPUT_NAMES, res)}
+        batched = self._cache.get("outputs_batch")
+        if batched is None:
+            batched = self._cache["outputs_batch"] = batch_function(self.outputs)
+        res = batched(x.T, u.T, np.asarray(p, dtype=float).ravel(), k=k)
+        return {name: val[0] if val.shape[0] == 1 else val.T
+                for name, val in zip(OUTPUT_NAMES, res)}
 
 
 def _computed_torque_constant_input(residual, vdot, u, ubar, S, B):
