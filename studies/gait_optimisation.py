@@ -63,6 +63,14 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="small grids, few intervals")
     ap.add_argument("--out", default="out/gait_optimisation", help="output folder")
     ap.add_argument("--links", type=int, default=10)
+    ap.add_argument("--grid", type=int, nargs=2, metavar=("N_CO", "N_COMPLEX"),
+                    help="grid points per axis (alpha, omega, beta) for the "
+                         "control-oriented and complex models (default 10 6; quick 5 3)")
+    ap.add_argument("--grid-intervals", type=int, nargs="+", default=None,
+                    help="collocation intervals of the optimum timed against the grid "
+                         "(default: 10 and the study's K)")
+    ap.add_argument("--only-grid", action="store_true",
+                    help="run only the optimal-gait and brute-force sections")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -126,8 +134,9 @@ def main(argv=None):
     # ----------------------------------------------------------- brute force
     print("\n== Brute force: grid of sinusoidal gaits, each simulated until settled")
     results["grid"] = {}
-    sizes = {"control-oriented": (5, 5, 5) if args.quick else (10, 10, 10),
-             "complex": (3, 3, 3) if args.quick else (6, 6, 6)}
+    n_co, n_cx = args.grid or ((5, 3) if args.quick else (10, 6))
+    sizes = {"control-oriented": (n_co,) * 3, "complex": (n_cx,) * 3}
+    grid_ks = args.grid_intervals or sorted({10, K})
     for name, m in models.items():
         prob = problems[(name, "lateral")]
         na, nw, nb = sizes[name]
@@ -136,19 +145,25 @@ def main(argv=None):
         omegas = np.linspace(0.5, 5.0, nw)
         betas = np.linspace(math.radians(10), math.radians(90), nb)
         grid = grid_search(prob, alphas, omegas, betas)
-        # the collocation optimum from scratch (warm start simulated), timed whole
-        sol, cpu_opt = timed_solve(prob, DirectCollocation(K, 3))
         bm = grid.best_metrics
         U_grid = bm["mean_forward_velocity"]
-        U_opt = sol.mean_forward_velocity
         ba = grid.best_point
         print(f" {name}: {len(grid.points)} points, {int(grid.feasible.sum())} within the "
               f"power budget, grid CPU {grid.cpu_time:.1f} s")
         print(f"   best grid point: alpha={fmt_alpha(name, ba[0])} omega="
               f"{math.degrees(ba[1]):.1f} deg/s beta={math.degrees(ba[2]):.1f} deg "
               f"U={U_grid:.6f} P={bm['mean_power']:.5f}")
-        print(f"   collocation optimum: U={U_opt:.6f} ({100 * (U_opt / U_grid - 1):+.2f}% vs "
-              f"grid), CPU {cpu_opt:.2f} s = {100 * cpu_opt / grid.cpu_time:.2f}% of the grid")
+        timings = {}
+        for kk in grid_ks:
+            # the collocation optimum from scratch (warm start simulated, solver
+            # built, IDAS re-simulation included), timed whole
+            sol, cpu_opt = timed_solve(prob, DirectCollocation(kk, 3))
+            U_opt = sol.mean_forward_velocity
+            timings[kk] = {"U": U_opt, "cpu": cpu_opt, "fraction": cpu_opt / grid.cpu_time,
+                           "resim_velocity_error": sol.resimulation.velocity_error}
+            print(f"   collocation optimum, K={kk}: U={U_opt:.6f} ({100 * (U_opt / U_grid - 1):+.2f}%"
+                  f" vs grid), CPU {cpu_opt:.2f} s = {100 * cpu_opt / grid.cpu_time:.2f}% of "
+                  f"the grid, resim dU/U={sol.resimulation.velocity_error:.1e}")
         # the optimum judged by the same simulation as the grid points
         check = steady_state_metrics(prob, sol.gait)
         print(f"   optimum simulated like a grid point: U={check['mean_forward_velocity']:.6f}"
@@ -158,7 +173,11 @@ def main(argv=None):
             "grid_cpu": grid.cpu_time, "best_point": ba, "best_grid_U": U_grid,
             "best_grid_P": bm["mean_power"], "optimum_U": U_opt, "optimum_cpu": cpu_opt,
             "optimum_vs_grid": U_opt / U_grid - 1, "cpu_fraction": cpu_opt / grid.cpu_time,
-            "optimum_simulated": check}
+            "timings": timings, "optimum_simulated": check}
+    if args.only_grid:
+        (out / "summary.json").write_text(json.dumps(to_jsonable(results), indent=1))
+        print(f"\nwrote {out / 'summary.json'}")
+        return
 
     # --------------------------------------------------- free-form vs sinusoid
     print("\n== Free-form against the best sinusoid at equal power budget")
