@@ -6,8 +6,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from snakeocp.calibration import (PAPER_AMPLITUDE_MAP, GaitSpec, body_vector_field, fit,
-                                  generate_data, joint_motion)
+from snakeocp.calibration import (COEFFICIENTS, PAPER_AMPLITUDE_MAP, GaitSpec,
+                                  body_vector_field, fit, generate_data, joint_motion)
+from snakeocp.calibration.report import evaluate, identifiability
 from snakeocp.gaits import N_GAIT_PARAMS, gait_parameter_vector
 from snakeocp.models import control_oriented_model
 from snakeocp.params import ControlOrientedParams
@@ -101,10 +102,15 @@ def test_poor_start_reaches_the_same_optimum(synthetic, recovered):
     assert res.amplitude_map["eel"] == pytest.approx(ref.amplitude_map["eel"], rel=1e-6)
 
 
-def test_lambda_3_only_enters_through_two_ratios(synthetic):
+@pytest.fixture(scope="module")
+def all_six(synthetic):
+    return fit(synthetic, free=FIVE + ("lambda_3",), filter="none", substeps=8)
+
+
+def test_lambda_3_only_enters_through_two_ratios(all_six):
     """With lambda_3 free the fit still matches the data, and what it recovers are
     lambda_1/(1+lambda_3) and lambda_2/(1+lambda_3) (eq. 40f divided by 1+lambda_3)."""
-    res = fit(synthetic, free=FIVE + ("lambda_3",), filter="none", substeps=8)
+    res = all_six
     c = res.coefficients
     assert res.success, res.status
     for name in ("lambda_1", "lambda_2"):
@@ -136,3 +142,39 @@ def test_unconverged_fit_reports_status_and_keeps_best_iterate(synthetic):
     assert res.cost <= res.start_cost
     start_paper = fit(synthetic, free=FIVE, filter="none", max_iter=0)
     assert start_paper.cost == pytest.approx(start_paper.start_cost)
+
+
+def test_identifiability_finds_the_lambda_null_direction(all_six):
+    rep = identifiability(all_six)
+    sv = np.array(rep["singular_values"])
+    assert rep["rank"] == len(sv) - 1
+    assert sv[-1] < 1e-8 * sv[0]
+    (null,) = rep["unidentifiable_directions"]
+    # the null direction moves lambda_1, lambda_2, lambda_3 only, keeping
+    # lambda_1/(1+lambda_3) and lambda_2/(1+lambda_3): in z = log(value) it is
+    # (1, 1, (1+lambda_3)/lambda_3)
+    for name in ("c_t", "c_n", "mu_n", "amplitude_map"):
+        assert abs(null[name]) < 1e-6
+    lam3 = all_six.coefficients["lambda_3"]
+    assert null["lambda_2"] == pytest.approx(null["lambda_1"], rel=1e-5)
+    assert null["lambda_1"] / null["lambda_3"] == pytest.approx(lam3 / (1 + lam3), rel=1e-5)
+    assert "not identifiable" in rep["confidence_intervals"]["lambda_3"]["note"]
+
+
+def test_identifiability_with_lambda_3_fixed(recovered):
+    rep = identifiability(recovered)
+    assert rep["rank"] == len(rep["names"])
+    for name in FIVE:
+        lo, hi = rep["confidence_intervals"][name]["ci95"]
+        assert lo <= getattr(TRUE, name) * (1 + 1e-4) and hi >= getattr(TRUE, name) * (1 - 1e-4)
+
+
+def test_true_coefficients_have_no_error(synthetic):
+    """The report's errors vanish for the coefficients that made the data, and the
+    paper's coefficients do not."""
+    true = {k: getattr(TRUE, k) for k in COEFFICIENTS}
+    ok = evaluate(synthetic, synthetic.runs, true, K_TRUE)["summary"]
+    assert ok["max_abs_velocity_error_percent"] < 1e-4
+    assert ok["max_orientation_rms_deg"] < 1e-4
+    paper = evaluate(synthetic, synthetic.runs, PAPER.coefficients(), PAPER_AMPLITUDE_MAP)
+    assert paper["summary"]["max_abs_velocity_error_percent"] > 1.0

@@ -28,7 +28,8 @@ from ..simulate import simulate
 from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun
 from .fit import ALPHA_REF, COEFFICIENTS, CalibrationResult, period_filter_matrix
 
-__all__ = ["run_errors", "error_summary", "identifiability", "calibration_report",
+__all__ = ["run_errors", "error_summary", "identifiability", "calibration_report", "evaluate",
+           "joint_amplitude", "amplitude_map_from_file",
            "simulate_run", "CORRELATION_THRESHOLD"]
 
 #: |correlation| above which a pair of fitted quantities is reported as strongly correlated
@@ -208,3 +209,22 @@ def calibration_report(result: CalibrationResult, data: CalibrationData, *,
     if with_identifiability:
         out["identifiability"] = identifiability(result)
     return out
+
+
+def amplitude_map_from_file(path) -> tuple[dict | float, dict | float | None]:
+    """``(amplitude_map, amplitude_exponent)`` stored in a coefficient file written by
+    ``snakeocp calibrate`` (the paper's pairing and gamma = 1 where absent)."""
+    from ..coefficients import load_coefficient_file
+
+    data = load_coefficient_file(path)
+    table = data.get("coefficients", data)
+    out = []
+    for stem, default in (("amplitude_map", PAPER_AMPLITUDE_MAP), ("amplitude_exponent", 1.0)):
+        per = {pat: float(table[f"{stem}_{pat}"]) for pat in ("lateral", "eel")
+               if f"{stem}_{pat}" in table}
+        if per:
+            out.append({pat: per.get(pat, float(table.get(stem, default)))
+                        for pat in ("lateral", "eel")})
+        else:
+            out.append(float(table.get(stem, default)))
+    return out[0], out[1]
