@@ -155,8 +155,13 @@ def _explain(err: Exception, max_steps: int) -> str:
 
 
 def _step_until_failure(model, controller, solver, rtol, atol, max_steps, p, g, x, ta, pts,
-                        times, states, fns, first_error):
-    """Integrate output interval by output interval until the integrator fails."""
+                        keep, times, states, fns):
+    """Integrate output interval by output interval until the integrator fails.
+
+    Appends the samples reached (those with ``keep``) to ``times``/``states``;
+    returns ``(x, None, "")`` when every interval went through, otherwise
+    ``(x, (t_from, t_to), reason)`` for the interval that failed.
+    """
     F1 = _build_integrator(model, controller.kind, solver, (1.0,), rtol, atol, max_steps)
     t_prev = ta
     for t_next in pts:
@@ -169,10 +174,11 @@ def _step_until_failure(model, controller, solver, rtol, atol, max_steps, p, g, 
             x = np.array(F1(**args)["xf"]).ravel()
         except RuntimeError as err:
             return x, (t_prev, t_next), _explain(err, max_steps)
-        times.append(t_next)
-        states.append(x.copy())
+        if keep[list(pts).index(t_next)]:
+            times.append(t_next)
+            states.append(x.copy())
         t_prev = t_next
-    return x, (t_prev, t_prev), _explain(first_error, max_steps)
+    return x, None, ""
 
 
 def _validate_timepts(timepts) -> np.ndarray:
@@ -231,7 +237,6 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
     stats: dict = {"segments": 0, "wall_time": 0.0}
     status = "success"
     wall0 = time.perf_counter()
-    z = None
     for ta, tb, phi0 in gait.offset.segments(t0, tf):
         g = gait_parameter_vector(gait, controller, model.n_links, phi0)
         inside = t_all[(t_all > ta + 1e-12) & (t_all < tb - 1e-12)]
@@ -244,20 +249,22 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
             args["z0"] = np.concatenate([vdot0, u0]) if controller.kind == "acceleration" else vdot0
         try:
             res = F(**args)
-        except RuntimeError as err:
+        except RuntimeError:
             # redo the segment one output interval at a time, keeping every sample
             # reached before the failure
-            x, reached, why = _step_until_failure(model, controller, solver, rtol, atol,
-                                                  max_steps, p, g, x, ta, pts, times, states,
-                                                  fns, err)
-            status = (f"integrator {solver} failed between t = {reached[0]:g} s and "
-                      f"t = {reached[1]:g} s (offset phi_0 = {phi0:g}): {why}")
-            break
-        xs = np.array(res["xf"]).T
-        keep = np.isin(pts, t_all)
-        times.extend(pts[keep])
-        states.extend(xs[keep])
-        x = xs[-1]
+            x, failed, why = _step_until_failure(model, controller, solver, rtol, atol,
+                                                 max_steps, p, g, x, ta, pts,
+                                                 np.isin(pts, t_all), times, states, fns)
+            if failed is not None:
+                status = (f"integrator {solver} failed between t = {failed[0]:.6g} s and "
+                          f"t = {failed[1]:.6g} s (offset phi_0 = {phi0:g}): {why}")
+                break
+        else:
+            xs = np.array(res["xf"]).T
+            keep = np.isin(pts, t_all)
+            times.extend(pts[keep])
+            states.extend(xs[keep])
+            x = xs[-1]
         for k, val in F.stats().items():
             if isinstance(val, (int, float)) and not isinstance(val, bool) and k.startswith("n"):
                 stats[k] = stats.get(k, 0) + val
