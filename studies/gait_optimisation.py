@@ -245,8 +245,18 @@ def main(argv=None):
                                    power_budget=f * P0)
                 s = solve_gait(prob, DirectCollocation(K, 3), warm_start=prev,
                                resimulate_solution=False)
+                if not s.success and prev.gait is not None:
+                    # retry from a simulated orbit of the previous gait sped up
+                    # (power ~ omega^2 at fixed amplitude)
+                    g = prev.gait
+                    ratio = math.sqrt(f * P0 / max(prev.mean_power, 1e-12))
+                    g = Gait(g.pattern, g.amplitude, g.frequency * ratio, g.phase_shift)
+                    s = solve_gait(prob, DirectCollocation(K, 3), initial_gait=g,
+                                   resimulate_solution=False)
                 if s.success:
                     prev = s
+                else:
+                    print(f"   {name} {pattern} budget {f * P0:.3f} W: {s.message}")
                 pts.append({"budget": f * P0, "U": s.mean_forward_velocity,
                             "P": s.mean_power, "omega": s.omega, "beta": s.beta,
                             "alpha": s.alpha, "status": s.status})
@@ -303,7 +313,8 @@ def plots(results, best, paper, out):
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, name in zip(axes, MODELS):
         for pattern, style in (("lateral", "o-"), ("eel", "s--")):
-            pts = results["pareto"][f"{name}/{pattern}"]
+            pts = [p for p in results["pareto"][f"{name}/{pattern}"]
+                   if p["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")]
             ax.plot([p["P"] for p in pts], [p["U"] for p in pts], style, label=pattern)
         ax.plot(paper[name]["mean_power"], paper[name]["mean_forward_velocity"], "k*",
                 ms=10, label="paper gait (lateral)")
