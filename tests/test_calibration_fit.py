@@ -178,3 +178,17 @@ def test_true_coefficients_have_no_error(synthetic):
     assert ok["max_orientation_rms_deg"] < 1e-4
     paper = evaluate(synthetic, synthetic.runs, PAPER.coefficients(), PAPER_AMPLITUDE_MAP)
     assert paper["summary"]["max_abs_velocity_error_percent"] > 1.0
+
+
+def test_control_oriented_velocity_is_quadratic_in_the_amplitude():
+    """Eq. (40g): the propulsion term is quadratic in the joint motion, so with a
+    linear amplitude map the mean forward velocity grows as alpha^2."""
+    from snakeocp.calibration.report import amplitude_scaling
+
+    kw = dict(periods=4, turns=(), velocity_window=(2.0, 4.0))
+    specs = [GaitSpec(f"lat{a}", "lateral", math.radians(a), **kw) for a in (4, 8)]
+    data = generate_data(specs, n_links=4, source="control-oriented", amplitude_map=0.15)
+    errs = evaluate(data, data.runs, ControlOrientedParams.paper(4).coefficients(), 0.15)
+    (row,) = amplitude_scaling(errs["gaits"], data)
+    assert row["slope_model"] == pytest.approx(2.0, abs=0.05)
+    assert row["slope_reference"] == pytest.approx(row["slope_model"], abs=1e-6)

@@ -29,7 +29,7 @@ from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun
 from .fit import ALPHA_REF, COEFFICIENTS, CalibrationResult, period_filter_matrix
 
 __all__ = ["run_errors", "error_summary", "identifiability", "calibration_report", "evaluate",
-           "joint_amplitude", "amplitude_map_from_file",
+           "joint_amplitude", "amplitude_map_from_file", "amplitude_scaling",
            "simulate_run", "CORRELATION_THRESHOLD"]
 
 #: |correlation| above which a pair of fitted quantities is reported as strongly correlated
@@ -206,6 +206,9 @@ def calibration_report(result: CalibrationResult, data: CalibrationData, *,
             if progress:
                 progress(f"evaluating {label} coefficients on {split} gaits")
             out[split][label] = evaluate(data, runs, c, k, g)
+    every = {label: out["train"][label]["gaits"] + out["held_out"][label]["gaits"]
+             for label in sets}
+    out["amplitude_scaling"] = {label: amplitude_scaling(e, data) for label, e in every.items()}
     if with_identifiability:
         out["identifiability"] = identifiability(result)
     return out
@@ -228,3 +231,32 @@ def amplitude_map_from_file(path) -> tuple[dict | float, dict | float | None]:
         else:
             out.append(float(table.get(stem, default)))
     return out[0], out[1]
+
+
+def amplitude_scaling(errors: list[dict], data: CalibrationData) -> list[dict]:
+    """How the mean forward velocity grows with the amplitude: the log-log slope
+    ``d log v / d log alpha`` for every (pattern, omega, beta) with two or more
+    amplitudes among ``errors`` (as returned by :func:`evaluate`), for the reference
+    model and the control-oriented model. The propulsion term of eq. (40g) is
+    quadratic in the joint motion, so with a linear amplitude map the
+    control-oriented slope is close to 2 whatever the coefficients."""
+    specs = {r.spec.name: r.spec for r in data.runs}
+    groups: dict = {}
+    for e in errors:
+        s = specs[e["gait"]]
+        groups.setdefault((s.pattern, round(s.frequency, 9), round(s.phase_shift, 9)),
+                          []).append((s.amplitude, e["mean_forward_velocity_reference"],
+                                      e["mean_forward_velocity_model"]))
+    out = []
+    for (pattern, omega, beta), pts in sorted(groups.items()):
+        if len({a for a, _, _ in pts}) < 2:
+            continue
+        a, vr, vm = (np.array(z) for z in zip(*pts))
+        if np.any(vr <= 0) or np.any(vm <= 0):
+            continue
+        la = np.log(a)
+        out.append({"pattern": pattern, "frequency": omega, "phase_shift": beta,
+                    "amplitudes_deg": np.degrees(a).tolist(),
+                    "slope_reference": float(np.polyfit(la, np.log(vr), 1)[0]),
+                    "slope_model": float(np.polyfit(la, np.log(vm), 1)[0])})
+    return out
