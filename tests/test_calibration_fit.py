@@ -192,3 +192,13 @@ def test_control_oriented_velocity_is_quadratic_in_the_amplitude():
     (row,) = amplitude_scaling(errs["gaits"], data)
     assert row["slope_model"] == pytest.approx(2.0, abs=0.05)
     assert row["slope_reference"] == pytest.approx(row["slope_model"], abs=1e-6)
+
+
+def test_bound_is_reported(synthetic):
+    """A bound closer than the truth stops the fit there, and the result says so."""
+    res = fit(synthetic, free=("c_t",), amplitude_map="fixed", amplitude_map_start=K_TRUE,
+              start=TRUE.coefficients() | {"c_t": PAPER.c_t}, bound_factor=1.1,
+              filter="none")
+    # the true c_t is 1.3 x the paper's; the bound allows 1.1 x
+    assert res.coefficients["c_t"] == pytest.approx(1.1 * PAPER.c_t, rel=1e-6)
+    assert res.at_bound == ["c_t"]

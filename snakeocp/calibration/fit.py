@@ -624,6 +624,13 @@ class CalibrationResult:
     nodes: np.ndarray
     settings: dict
 
+    @property
+    def at_bound(self) -> list[str]:
+        """The fitted quantities that ended on their bound (a factor ``bound_factor``
+        from the paper's value): the data push them further than allowed."""
+        lim = math.log(self.settings.get("bound_factor", 30.0))
+        return [n for n, zi in zip(self.free, self.z) if abs(abs(zi) - lim) < 1e-5]
+
     def params(self) -> ControlOrientedParams:
         return self.problem.base.replace(**self.coefficients)
 
@@ -861,6 +868,7 @@ def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
                 "amplitude_map_mode": amplitude_map, "gaits": [r.spec.name for r in runs],
                 "weights": {"velocity": weights.velocity, "heading": weights.heading},
                 "filter": filter, "substeps": int(substeps), "hessian": hessian,
+                "bound_factor": float(bound_factor),
                 "samples_per_period": data.samples_per_period, "max_iter": int(max_iter),
                 "tol": tol, "n_variables": int(nz + nw), "n_constraints": int(b["g"].shape[0])}
     return CalibrationResult(coeffs, kmap, problem.exponents(zs), problem.theta_names,

@@ -76,6 +76,11 @@ def run(args) -> int:
     for name in free:
         if name not in COEFFS:
             raise ValueError(f"--free: unknown coefficient {name!r}; allowed: {list(COEFFS)}")
+    for name, value in args.fix:
+        if name not in COEFFS:
+            raise ValueError(f"--fix: unknown coefficient {name!r}; allowed: {list(COEFFS)}")
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"--fix {name}={value}: a fixed coefficient must be > 0")
     if not (math.isfinite(args.start_factor) and args.start_factor > 0):
         raise ValueError(f"--start-factor must be > 0, got {args.start_factor}")
     if args.out and Path(args.out).suffix.lower() not in (".toml", ".json"):
@@ -107,6 +112,9 @@ def run(args) -> int:
                  verbose=args.verbose and not args.json)
     info(f"IPOPT: {result.status} after {result.iterations} iterations "
          f"({result.wall_time:.1f} s); kept: {result.kept}")
+    if result.at_bound:
+        info(f"warning: {', '.join(result.at_bound)} ended on the bound "
+             f"(a factor {args.bound_factor:g} from the paper's value)")
     report = calibration_report(result, data, with_identifiability=not args.no_identifiability,
                                 progress=info)
     coeffs = dict(result.coefficients)
