@@ -249,7 +249,7 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
             args["z0"] = np.concatenate([vdot0, u0]) if controller.kind == "acceleration" else vdot0
         try:
             res = F(**args)
-        except RuntimeError:
+        except RuntimeError as err:
             # redo the segment one output interval at a time, keeping every sample
             # reached before the failure
             x, failed, why = _step_until_failure(model, controller, solver, rtol, atol,
@@ -258,7 +258,15 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
             if failed is not None:
                 status = (f"integrator {solver} failed between t = {failed[0]:.6g} s and "
                           f"t = {failed[1]:.6g} s (offset phi_0 = {phi0:g}): {why}")
-                break
+            else:
+                # restarting at every sample can step over an isolated singularity
+                # (a mass matrix that turns singular): do not trust such a run
+                status = (f"integrator {solver} failed in the segment [{ta:.6g}, {tb:.6g}] s "
+                          f"(offset phi_0 = {phi0:g}): {_explain(err, max_steps)}; restarted "
+                          f"at every output sample it got through, but a continuous run "
+                          f"that fails usually means a singular or exploding model, so the "
+                          f"samples of this segment are kept and the run is marked failed")
+            break
         else:
             xs = np.array(res["xf"]).T
             keep = np.isin(pts, t_all)
