@@ -221,9 +221,8 @@ def test_n10_beats_paper_and_resimulates(name):
 @pytest.mark.parametrize("name", ["control-oriented", "complex"])
 def test_optimum_beats_a_simulated_grid(name):
     """No grid point, simulated until settled, beats the collocation optimum under
-    the same limits (within 0.5 %), and the optimum costs less CPU than the grid."""
-    import time
-
+    the same limits (within 0.5 %). The CPU-time comparison with a 1000-point grid is
+    measured by ``studies/gait_optimisation.py --grid``, not in a timed unit test."""
     from snakeocp.ocp import grid_search
 
     prm = ComplexParams.paper(10) if name == "complex" else ControlOrientedParams.paper(10)
@@ -233,9 +232,6 @@ def test_optimum_beats_a_simulated_grid(name):
     prob = GaitProblem(m, "lateral", "speed", max_amplitude=amp, power_budget=P0)
     grid = grid_search(prob, np.linspace(amp / 4, amp, 4), np.linspace(0.5, 5.0, 5),
                        np.linspace(0.2, 1.5, 5))
-    c0 = time.process_time()
     sol = solve_gait(prob, DirectCollocation(20, 3))
-    cpu = time.process_time() - c0
     assert sol.success, sol.message
     assert sol.mean_forward_velocity >= grid.best_metrics["mean_forward_velocity"] * 0.995
-    assert cpu < grid.cpu_time
