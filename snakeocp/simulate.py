@@ -154,6 +154,15 @@ def _explain(err: Exception, max_steps: int) -> str:
     return text.strip().splitlines()[-1]
 
 
+def _integrator_args(controller, solver, fns, x, g, p, t_start, duration) -> dict:
+    """Inputs of a segment integrator; for IDAS, consistent initial z = [vdot; u]."""
+    args = {"x0": x, "p": np.concatenate([p, g, [t_start, duration]])}
+    if solver == "idas":
+        vdot0, u0 = (np.array(a).ravel() for a in fns["vdot_u"](t_start, x, g, p))
+        args["z0"] = np.concatenate([vdot0, u0]) if controller.kind == "acceleration" else vdot0
+    return args
+
+
 def _step_until_failure(model, controller, solver, rtol, atol, max_steps, p, g, x, ta, pts,
                         keep, times, states, fns):
     """Integrate output interval by output interval until the integrator fails.
@@ -165,11 +174,7 @@ def _step_until_failure(model, controller, solver, rtol, atol, max_steps, p, g, 
     F1 = _build_integrator(model, controller.kind, solver, (1.0,), rtol, atol, max_steps)
     t_prev = ta
     for t_next in pts:
-        args = {"x0": x, "p": np.concatenate([p, g, [t_prev, t_next - t_prev]])}
-        if solver == "idas":
-            vdot0, u0 = (np.array(a).ravel() for a in fns["vdot_u"](t_prev, x, g, p))
-            args["z0"] = (np.concatenate([vdot0, u0]) if controller.kind == "acceleration"
-                          else vdot0)
+        args = _integrator_args(controller, solver, fns, x, g, p, t_prev, t_next - t_prev)
         try:
             x = np.array(F1(**args)["xf"]).ravel()
         except RuntimeError as err:
@@ -243,10 +248,7 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
         pts = np.concatenate([inside, [tb]])
         grid = tuple(np.round((pts - ta) / (tb - ta), 12))
         F = _build_integrator(model, controller.kind, solver, grid, rtol, atol, max_steps)
-        args = {"x0": x, "p": np.concatenate([p, g, [ta, tb - ta]])}
-        if solver == "idas":
-            vdot0, u0 = (np.array(a).ravel() for a in fns["vdot_u"](ta, x, g, p))
-            args["z0"] = np.concatenate([vdot0, u0]) if controller.kind == "acceleration" else vdot0
+        args = _integrator_args(controller, solver, fns, x, g, p, ta, tb - ta)
         try:
             res = F(**args)
         except RuntimeError as err:
