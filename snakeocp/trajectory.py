@@ -15,7 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Trajectory"]
+__all__ = ["Trajectory", "write_columns_csv"]
+
+
+def write_columns_csv(path, cols: dict) -> Path:
+    """Write equal-length named columns as a CSV file with a header row."""
+    path = Path(path)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(list(cols))
+        w.writerows(np.column_stack(list(cols.values())).tolist())
+    return path
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,13 +148,7 @@ class Trajectory:
         return cols
 
     def to_csv(self, path) -> Path:
-        path = Path(path)
-        cols = self.columns()
-        with path.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(list(cols))
-            w.writerows(np.column_stack(list(cols.values())).tolist())
-        return path
+        return write_columns_csv(path, self.columns())
 
     def to_xarray(self):
         import xarray as xr

@@ -8,7 +8,6 @@ polynomials evaluated on a finer uniform grid.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from dataclasses import dataclass, field
@@ -17,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..gaits import Gait
+from ..trajectory import write_columns_csv
 
 __all__ = ["GaitSolution", "SampledGait", "Resimulation"]
 
@@ -226,11 +226,7 @@ class GaitSolution:
             path.write_text(json.dumps({**{k: v.tolist() for k, v in cols.items()},
                                         "summary": _jsonable(self.to_dict())}))
             return path
-        with path.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(list(cols))
-            w.writerows(np.column_stack(list(cols.values())).tolist())
-        return path
+        return write_columns_csv(path, cols)
 
 
 def _jsonable(obj):
