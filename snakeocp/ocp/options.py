@@ -29,10 +29,19 @@ class SolverOptions:
         objective_scale: the objective is divided by the warm start's value of the
             objective quantity times this factor (larger: smaller objective, more
             cautious steps).
-        expand: expand the MX graph to SX before solving: faster evaluations, but the
-            SX Hessian takes seconds to build (N = 10, 20 intervals: total CPU 2.5 s
-            vs 2.1 s control-oriented, 7.0 s vs 3.7 s complex, measured), so off by
-            default.
+        derivatives: how the constraint Jacobian and the Lagrangian Hessian are
+            built. ``"structured"`` (default): one interval's exact derivatives built
+            in SX and mapped over the intervals, assembled with the constant
+            coupling between them (see ``solve._StructuredDerivatives``).
+            ``"casadi"``: CasADi's AD on the whole NLP graph (same matrices, slower
+            to evaluate in MX or slower to build with ``expand``).
+        expand: with ``derivatives="casadi"``, expand the MX graph to SX before
+            solving: faster evaluations, but the whole-NLP SX Hessian takes seconds
+            to build, so off by default.
+        blas_threads: OpenBLAS threads during the solve (the library MUMPS uses);
+            1 by default: on these KKT systems more threads gave no wall-clock gain,
+            doubled the CPU time and made iteration counts vary between runs
+            (measured, see ``snakeocp/ocp/_blas.py``). ``None`` leaves it alone.
         extra: further IPOPT options, passed through unchanged.
     """
 
@@ -46,7 +55,9 @@ class SolverOptions:
     mu_init: float = 1e-3
     print_level: int = 0
     objective_scale: float = 1.0
+    derivatives: str = "structured"
     expand: bool = False
+    blas_threads: int | None = 1
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -60,6 +71,14 @@ class SolverOptions:
         if self.mu_strategy not in ("adaptive", "monotone"):
             raise ValueError(f"mu_strategy must be 'adaptive' or 'monotone', "
                              f"got {self.mu_strategy!r}")
+        if self.blas_threads is not None and (
+                isinstance(self.blas_threads, bool) or int(self.blas_threads) != self.blas_threads
+                or self.blas_threads < 1):
+            raise ValueError(f"blas_threads must be None or an integer >= 1, "
+                             f"got {self.blas_threads!r}")
+        if self.derivatives not in ("structured", "casadi"):
+            raise ValueError(f"derivatives must be 'structured' or 'casadi', "
+                             f"got {self.derivatives!r}")
         if not 0 <= int(self.print_level) <= 12:
             raise ValueError(f"print_level must be in [0, 12], got {self.print_level!r}")
 

@@ -31,6 +31,7 @@ import numpy as np
 from ..gaits import Gait, JointPD, gait_parameter_vector
 from ..scenarios import PAPER_AMPLITUDE
 from ..simulate import closed_loop_functions, simulate
+from ._blas import blas_threads
 from .collocation import DirectCollocation
 from .options import SolverOptions
 from .problem import GaitProblem
@@ -200,30 +201,68 @@ class _Transcribed:
         self.free_turn = problem.parametric or not problem.no_net_heading_change
         if self.free_turn:
             self.blocks.append(("turn", (1, 1)))
-        self.sym = {name: ca.MX.sym(name, *shape) for name, shape in self.blocks}
         self.offsets, off = {}, 0
         for name, shape in self.blocks:
             self.offsets[name] = (off, shape)
             off += shape[0] * shape[1]
         self.n_w = off
-        V = self.sym
+        # one symbol for the whole decision vector; the blocks are reshaped slices
+        self.w = ca.MX.sym("w", self.n_w)
+        V = {name: ca.reshape(self.w[o:o + s[0] * s[1]], s[0], s[1])
+             for name, (o, s) in self.offsets.items()}
+        self.sym = V
         if problem.parametric:
-            gp_mx = V["gp"]
-            T_row = 2 * math.pi / gp_mx[1, :]
-            link = gp_mx[:, 1:] - gp_mx[:, :-1]
+            link = V["gp"][:, 1:] - V["gp"][:, :-1]
+            self.T_expr = 2 * math.pi / V["gp"][1, 0]
         else:
-            T_row = V["T"]
-            gp_mx = ca.MX.zeros(3, K)
-            link = T_row[:, 1:] - T_row[:, :-1]
-        T_mx = T_row[0, 0]
-        self.T_expr = T_mx
+            link = V["T"][:, 1:] - V["T"][:, :-1]
+            self.T_expr = V["T"][0, 0]
         p_num = ca.DM(problem.params_vector)
-        taus = ca.DM(np.arange(K) * h).T
-        fmap = self.interval.map(K)
-        eqs_all, xend_all, iu, ip, ipa, phi_all = fmap(
-            V["Xs"], V["Xc"], V["Vc"], V["Uc"], T_row, gp_mx, taus, p_num)
-        increments = ca.vertcat(iu, ip, ipa)                 # 3 x K
-        sums = ca.vertcat(ca.sum2(iu), ca.sum2(ip), ca.sum2(ipa))
+
+        # ---- the interval as a function of its own slice z of the decision vector
+        # (state at the start, collocation states, accelerations, actuators, gait
+        # parameters or period) and constants c (its start time, the coefficients).
+        # Its Jacobian and Lagrangian Hessian are built once, in SX, for one
+        # interval, and mapped: see _StructuredDerivatives.
+        n_gq = 3 if problem.parametric else 1
+        gq = ca.SX.sym("gq", n_gq)
+        if problem.parametric:
+            T_cell, gp_cell = 2 * math.pi / gq[1], gq
+        else:
+            T_cell, gp_cell = gq[0], ca.SX.zeros(3)
+        z = ca.vertcat(X0, ca.vec(Xc), ca.vec(Vc), ca.vec(Uc), gq)
+        c = ca.vertcat(tau0, p)
+        cell_out = self.interval(X0, Xc, Vc, Uc, T_cell, gp_cell, tau0, p)
+        n_eq = cell_out[0].shape[0]
+        y = ca.vertcat(*[ca.vec(o) for o in cell_out])
+        self.cell = ca.Function("cell", [z, c], [y], ["z", "c"], ["y"])
+        self.n_z, self.n_y = z.shape[0], y.shape[0]
+        idx = np.zeros((self.n_z, K), dtype=int)
+        for k in range(K):
+            parts = [self._indices("Xs", slice(None), slice(k, k + 1)),
+                     self._indices("Xc", slice(None), slice(k * d, (k + 1) * d)),
+                     self._indices("Vc", slice(None), slice(k * d, (k + 1) * d)),
+                     self._indices("Uc", slice(None), slice(k * d, (k + 1) * d)),
+                     self._indices("gp" if problem.parametric else "T",
+                                   slice(None), slice(k, k + 1))]
+            idx[:, k] = np.concatenate(parts)
+        self.cell_index = idx
+        self.Z = ca.reshape(self.w[idx.ravel(order="F").tolist()], self.n_z, K)
+        self.C = ca.DM(np.vstack([np.arange(K) * h,
+                                  np.tile(np.asarray(problem.params_vector)[:, None], K)]))
+        Y_real = self.cell.map(K)(self.Z, self.C)             # n_y x K
+        # The constraints are built on a symbol Y for the interval outputs; they
+        # are affine in Y (g = A vec(Y) + h(w)), which the structured derivatives use.
+        self.Y = ca.MX.sym("Y", self.n_y, K)
+        Y = self.Y
+        r = 0
+        rows = {}
+        for name, n in (("eqs", n_eq), ("xend", nx), ("iu", 1), ("ip", 1), ("ipa", 1),
+                        ("phi", nu * (d + 1))):
+            rows[name] = Y[r:r + n, :]
+            r += n
+        eqs_all, xend_all, phi_all = rows["eqs"], rows["xend"], rows["phi"]
+        increments = ca.vertcat(rows["iu"], rows["ip"], rows["ipa"])      # 3 x K
         acc = V["acc"]
         self.mean_u = acc[0, K]
         self.mean_p = acc[1, K]
@@ -264,12 +303,13 @@ class _Transcribed:
             1e-4 if problem.objective == "cot" else None)
         if u_floor is not None:
             add("speed", self.mean_u, u_floor, np.inf)
-        self.g = ca.vertcat(*g)
+        self.g_of_Y = ca.vertcat(*g)
+        self.g = ca.substitute(self.g_of_Y, self.Y, Y_real)
         self.lbg = np.concatenate(lbg)
         self.ubg = np.concatenate(ubg)
-        self.w = ca.veccat(*[V[name] for name, _ in self.blocks])
+        inc_real = ca.substitute(increments, self.Y, Y_real)
         self.sums_fn = ca.Function("sums", [self.w], [ca.horzcat(
-            ca.DM.zeros(3, 1), ca.cumsum(increments, 1))])
+            ca.DM.zeros(3, 1), ca.cumsum(inc_real, 1))])
 
         # ---- bounds
         lbw = np.full(self.n_w, -np.inf)
@@ -296,7 +336,8 @@ class _Transcribed:
             self._set_bound("turn", (0, 0), -math.pi, math.pi)
 
         self.report = ca.Function("report", [self.w],
-                                  [self.mean_u, self.mean_p, self.mean_pabs, T_mx, self.g])
+                                  [self.mean_u, self.mean_p, self.mean_pabs, self.T_expr,
+                                   self.g])
 
     def _rotated_periodicity(self, x0, x1, turn):
         model = self.model
@@ -324,6 +365,12 @@ class _Transcribed:
             sl = off + c * shape[0] + r
         self.lbw[sl] = lo
         self.ubw[sl] = hi
+
+    def _indices(self, name, rows, cols) -> np.ndarray:
+        """Positions in the decision vector of block ``name``[rows, cols], column-major."""
+        off, shape = self.offsets[name]
+        grid = off + np.arange(shape[0] * shape[1]).reshape(shape, order="F")
+        return grid[rows, cols].ravel(order="F")
 
     def pack(self, values: dict) -> np.ndarray:
         w = np.zeros(self.n_w)
@@ -359,6 +406,64 @@ class _Transcribed:
         w[off:off + 3 * (self.tr.intervals + 1)] = np.array(
             self.sums_fn(w)).ravel(order="F")
         return w
+
+
+class _StructuredDerivatives:
+    """Exact Jacobian and Lagrangian Hessian of the transcribed NLP, assembled from
+    one interval's derivatives.
+
+    The constraints are ``g(w) = A vec(Y(w)) + h(w)``: ``Y`` stacks the interval
+    outputs (collocation equations, end state, quadrature increments, joint
+    values), each interval a function of its own slice ``z_k`` of ``w``; ``A`` is
+    constant (checked) and ``h`` holds the few terms outside the intervals
+    (links, periodicity, anchors, limits). Then
+
+        J_g = A diag(J_k) P + dh/dw,
+        H   = P' diag(H_k(mu_k)) P + d2(lam_f f + lam_g' h)/dw2,  mu = A' lam_g,
+
+    with ``P`` the selection of the slices ``z_k`` from ``w`` and ``J_k``, ``H_k``
+    the Jacobian and the Hessian of ``mu_k' y`` of one interval, built once in SX
+    (small, sparse, fast to evaluate) and mapped over the intervals. CasADi's own
+    AD on the whole NLP gives the same matrices (tested) but either propagates
+    every colour of the Jacobian through every interval at run time (MX) or takes
+    seconds to build (SX, whole-NLP symbolic derivatives).
+    """
+
+    def __init__(self, nlp: "_Transcribed", f):
+        K = nlp.tr.intervals
+        W, Y = nlp.w, nlp.Y
+        zs, cs = nlp.cell.sx_in()
+        y = nlp.cell(zs, cs)
+        mu = ca.SX.sym("mu", nlp.n_y)
+        jcell = ca.Function("cell_jac", [zs, cs], [ca.jacobian(y, zs)])
+        hcell = ca.Function("cell_hess", [zs, cs, mu],
+                            [ca.hessian(ca.dot(mu, y), zs)[0]])
+        A_expr = ca.jacobian(nlp.g_of_Y, Y)
+        if ca.depends_on(A_expr, ca.vertcat(W, ca.vec(Y))):
+            raise AssertionError("the constraints are not affine in the interval outputs")
+        A = ca.sparsify(ca.evalf(A_expr))
+        h = ca.substitute(nlp.g_of_Y, Y, ca.DM.zeros(Y.shape))
+        nz = nlp.n_z
+        rows = np.arange(nz * K)
+        cols = nlp.cell_index.ravel(order="F")
+        P = ca.DM(ca.Sparsity.triplet(nz * K, nlp.n_w, rows.tolist(), cols.tolist()), 1.0)
+        p = ca.MX.sym("p", 0, 1)
+        Jm = jcell.map(K)(nlp.Z, nlp.C)
+        J = ca.mtimes(A, ca.mtimes(ca.diagcat(*ca.horzsplit(Jm, nz)), P)) \
+            + ca.jacobian(h, W)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", nlp.g.shape[0])
+        Mu = ca.reshape(ca.mtimes(A.T, lam_g), nlp.n_y, K)
+        Hm = hcell.map(K)(nlp.Z, nlp.C, Mu)
+        H = ca.mtimes(P.T, ca.mtimes(ca.diagcat(*ca.horzsplit(Hm, nz)), P)) \
+            + ca.hessian(lam_f * f + ca.dot(lam_g, h), W)[0]
+        self.jac_g = ca.Function("nlp_jac_g", [W, p], [nlp.g, J],
+                                 ["x", "p"], ["g", "jac_g_x"])
+        self.hess_lag = ca.Function("nlp_hess_l", [W, p, lam_f, lam_g], [ca.triu(H)],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+    def options(self) -> dict:
+        return {"jac_g": self.jac_g, "hess_lag": self.hess_lag}
 
 
 # -------------------------------------------------------------------------- solving
@@ -549,11 +654,15 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
         a_ref2 = max(float(np.mean(np.sum(a0**2, axis=0))), 1e-12)
         J = J + problem.smoothing * ca.sumsqr(jumps) / (acc.shape[1] * a_ref2)
     c0 = time.process_time()
+    casadi_opts = options.to_casadi()
+    if options.derivatives == "structured":
+        casadi_opts.update(_StructuredDerivatives(nlp, J).options())
     solver = ca.nlpsol("gait_ocp", "ipopt", {"x": nlp.w, "f": J, "g": nlp.g},
-                       options.to_casadi())
+                       casadi_opts)
     cpu["build_solver"] = time.process_time() - c0
     c0 = time.process_time()
-    res = solver(x0=w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
+    with blas_threads(options.blas_threads):
+        res = solver(x0=w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
     cpu["solve"] = time.process_time() - c0
     stats = solver.stats()
     status = str(stats.get("return_status", "unknown"))
