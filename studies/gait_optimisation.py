@@ -65,7 +65,7 @@ def main(argv=None):
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--grid", type=int, nargs=2, metavar=("N_CO", "N_COMPLEX"),
                     help="grid points per axis (alpha, omega, beta) for the "
-                         "control-oriented and complex models (default 10 6; quick 5 3)")
+                         "control-oriented and complex models (default 10 8: 1000 and 512 points; quick 5 3)")
     ap.add_argument("--grid-intervals", type=int, nargs="+", default=None,
                     help="collocation intervals of the optimum timed against the grid "
                          "(default: 10 and the study's K)")
@@ -134,7 +134,7 @@ def main(argv=None):
     # ----------------------------------------------------------- brute force
     print("\n== Brute force: grid of sinusoidal gaits, each simulated until settled")
     results["grid"] = {}
-    n_co, n_cx = args.grid or ((5, 3) if args.quick else (10, 6))
+    n_co, n_cx = args.grid or ((5, 3) if args.quick else (10, 8))
     sizes = {"control-oriented": (n_co,) * 3, "complex": (n_cx,) * 3}
     grid_ks = args.grid_intervals or sorted({10, K})
     for name, m in models.items():
