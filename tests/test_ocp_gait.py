@@ -167,7 +167,26 @@ def test_infeasible_speed_gives_a_message_not_a_traceback(models):
     assert best is not None and best.success
     assert best.mean_forward_velocity < 0.3
     assert best.mean_power <= 0.02 * (1 + 1e-6)
-    assert sol.grid.x.shape[1] == m.n_x              # the last iterate is kept
+    # no iterate meets the limits: the one closest to feasibility is kept
+    assert sol.iterate == "least-violation iterate"
+    assert "smallest constraint violation" in sol.message
+    assert sol.constraint_violation > 1e-6
+    assert sol.grid.x.shape[1] == m.n_x
+
+
+def test_iteration_limit_keeps_the_best_feasible_iterate(models):
+    m = models["control-oriented"]
+    prob = GaitProblem(m, "lateral", "speed", max_amplitude=0.05, power_budget=0.1)
+    full = solve_gait(prob, DirectCollocation(6, 3), resimulate_solution=False)
+    cut = solve_gait(prob, DirectCollocation(6, 3), SolverOptions(max_iter=4),
+                     resimulate_solution=False)
+    assert full.success and not cut.success
+    assert cut.status == "Maximum_Iterations_Exceeded"
+    assert cut.iterate in ("best feasible iterate", "least-violation iterate")
+    if cut.iterate == "best feasible iterate":
+        assert cut.constraint_violation <= 1e-6
+    # what is kept is a real gait on the way to the optimum, not the optimum itself
+    assert cut.mean_forward_velocity <= full.mean_forward_velocity * (1 + 1e-6)
 
 
 @pytest.mark.parametrize("kwargs,match", [

@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .._ipopt import IterateRecorder
 from ..gaits import N_GAIT_PARAMS, gait_parameter_vector, symbolic_reference
 from ..models import control_oriented_model
 from ..models.base import Model
@@ -642,52 +643,6 @@ class CalibrationResult:
         return dict(self.amplitude_map)
 
 
-class _IterateRecorder(ca.Callback):
-    """IPOPT iteration callback keeping the best iterate seen (lowest cost among
-    the iterates that satisfy the continuity constraints to ``feas_tol``)."""
-
-    def __init__(self, nx: int, ng: int, feas_tol: float):
-        ca.Callback.__init__(self)
-        self.nx, self.ng, self.feas_tol = nx, ng, feas_tol
-        self.best = None            # (f, x)
-        self.last = None
-        self.count = 0
-        self.construct("calibration_iterates", {})
-
-    def get_n_in(self):
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self):
-        return 1
-
-    def get_name_in(self, i):
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i):
-        return "ret"
-
-    def get_sparsity_in(self, i):
-        name = ca.nlpsol_out(i)
-        if name == "f":
-            return ca.Sparsity.scalar()
-        if name in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.nx)
-        if name in ("g", "lam_g"):
-            return ca.Sparsity.dense(self.ng)
-        return ca.Sparsity(0, 0)
-
-    def eval(self, arg):
-        d = dict(zip(ca.nlpsol_out(), arg))
-        f = float(d["f"])
-        x = np.array(d["x"]).ravel()
-        viol = float(np.max(np.abs(np.array(d["g"])))) if self.ng else 0.0
-        self.count += 1
-        self.last = (f, x)
-        if math.isfinite(f) and viol <= self.feas_tol and (self.best is None or f < self.best[0]):
-            self.best = (f, x.copy())
-        return [0]
-
-
 def _check_values(values: dict, what: str) -> dict:
     out = {}
     for name, v in values.items():
@@ -816,7 +771,8 @@ def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
     nz, nw = z0.size, w0.size
     xvar = ca.vertcat(b["z"], b["w"])
     nlp = {"x": xvar, "f": 0.5 * b["cost"], "g": b["g"]}
-    recorder = _IterateRecorder(nz + nw, b["g"].shape[0], feas_tol=1e-6)
+    recorder = IterateRecorder(nz + nw, b["g"].shape[0], feas_tol=1e-6,
+                               name="calibration_iterates")
     opts = {"ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
             "ipopt.print_level": 5 if verbose else 0, "print_time": verbose,
             "ipopt.sb": "yes", "iteration_callback": recorder,

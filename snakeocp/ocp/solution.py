@@ -109,8 +109,12 @@ class GaitSolution:
         success: IPOPT converged (``Solve_Succeeded`` or ``Solved_To_Acceptable_Level``).
         status: IPOPT's return status.
         iterations: IPOPT iteration count.
-        message: what happened, in words; on failure why, and that the last iterate
-            is what the fields hold.
+        message: what happened, in words; on failure why, and which iterate the
+            fields hold.
+        iterate: ``"optimum"`` on success; after a failure the iterate kept:
+            ``"best feasible iterate"`` (lowest objective among the iterates that
+            meet every constraint to 1e-6), ``"least-violation iterate"``, or
+            ``"last iterate"``.
         alpha, omega, beta: the gait parameters (parametric; None for free-form),
             alpha in the model's joint unit, omega [rad/s], beta [rad].
         period: T [s].
@@ -157,6 +161,7 @@ class GaitSolution:
     objective: float
     state_names: tuple
     resimulation: Resimulation | None = None
+    iterate: str = "optimum"
     cpu_time: dict = field(default_factory=dict)
     decision: np.ndarray | None = field(default=None, repr=False)
     closest_feasible: "GaitSolution | None" = field(default=None, repr=False)
@@ -185,7 +190,7 @@ class GaitSolution:
             "model": self.problem.model.name, "n_links": self.problem.model.n_links,
             "pattern": self.problem.pattern, "objective": self.problem.objective,
             "success": self.success, "status": self.status, "iterations": self.iterations,
-            "message": self.message,
+            "message": self.message, "iterate": self.iterate,
             "alpha": self.alpha, "omega": self.omega, "beta": self.beta,
             "omega_deg": None if self.omega is None else math.degrees(self.omega),
             "beta_deg": None if self.beta is None else math.degrees(self.beta),

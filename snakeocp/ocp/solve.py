@@ -31,6 +31,7 @@ import numpy as np
 from ..gaits import Gait, JointPD, gait_parameter_vector
 from ..scenarios import PAPER_AMPLITUDE
 from ..simulate import closed_loop_functions, simulate
+from .._ipopt import IterateRecorder
 from ._blas import blas_threads
 from .collocation import DirectCollocation
 from .options import SolverOptions
@@ -584,7 +585,21 @@ def _violations(nlp: _Transcribed, gval: np.ndarray, w: np.ndarray) -> dict:
     return out
 
 
-def _failure_words(problem: GaitProblem, status: str, sol: dict) -> str:
+#: largest constraint violation for which an iterate counts as feasible when the
+#: best iterate of a failed solve is chosen
+FEASIBLE = 1e-6
+
+_KEPT_WORDS = {
+    "best feasible iterate": "the best iterate IPOPT visited that meets every constraint "
+                             f"to {FEASIBLE:g} (lowest objective among those)",
+    "least-violation iterate": "the iterate IPOPT visited with the smallest constraint "
+                               "violation (none met every constraint)",
+    "last iterate": "IPOPT's last iterate",
+}
+
+
+def _failure_words(problem: GaitProblem, status: str, sol: dict,
+                   kept: str = "last iterate") -> str:
     words = _STATUS_WORDS.get(status, f"IPOPT stopped with status {status}")
     hints = []
     U, P = sol["mean_forward_velocity"], sol["power_for_limits"]
@@ -599,8 +614,9 @@ def _failure_words(problem: GaitProblem, status: str, sol: dict) -> str:
         hints.append(f"largest constraint violation {bad[worst]:.3g} in '{worst}'")
     text = f"{words} (IPOPT status {status} after {sol['iterations']} iterations)"
     if hints:
-        text += "; at the last iterate: " + "; ".join(hints)
-    return text + ". The fields hold IPOPT's last iterate, which is not a valid optimum."
+        text += f"; at the {kept}: " + "; ".join(hints)
+    return (text + f". The fields hold {_KEPT_WORDS.get(kept, kept)}, which is not a "
+            f"converged optimum.")
 
 
 def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = None,
@@ -622,7 +638,9 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
         refine: samples per interval of the refined grid.
     Returns:
         a :class:`GaitSolution`; on failure ``success`` is False, ``message`` says
-        why and the fields hold IPOPT's last iterate; when a required speed was
+        why and the fields hold the best iterate visited (``iterate`` says which:
+        lowest objective among the feasible ones, else least violation); when a
+        required speed was
         given, ``closest_feasible`` holds the fastest gait under the other limits.
     """
     tr = transcription or DirectCollocation()
@@ -655,6 +673,9 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
         J = J + problem.smoothing * ca.sumsqr(jumps) / (acc.shape[1] * a_ref2)
     c0 = time.process_time()
     casadi_opts = options.to_casadi()
+    recorder = IterateRecorder(nlp.n_w, nlp.g.shape[0], FEASIBLE, nlp.lbg, nlp.ubg,
+                               nlp.lbw, nlp.ubw, name="gait_iterates")
+    casadi_opts["iteration_callback"] = recorder
     if options.derivatives == "structured":
         casadi_opts.update(_StructuredDerivatives(nlp, J).options())
     solver = ca.nlpsol("gait_ocp", "ipopt", {"x": nlp.w, "f": J, "g": nlp.g},
@@ -670,6 +691,16 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
     success = status in SUCCESS_STATUSES
 
     w = np.array(res["x"]).ravel()
+    f_val = float(res["f"])
+    kept = "optimum" if success else "last iterate"
+    if not success:
+        # keep the most useful point IPOPT visited, not just where it stopped
+        if recorder.best is not None:
+            f_val, w = recorder.best
+            kept = "best feasible iterate"
+        elif recorder.least_violation is not None:
+            _, f_val, w = recorder.least_violation
+            kept = "least-violation iterate"
     U, P, Pa, T, gval = (np.array(z).ravel() for z in nlp.report(w))
     U, P, Pa, T = float(U[0]), float(P[0]), float(Pa[0]), float(T[0])
     parts = nlp.unpack(w)
@@ -681,7 +712,7 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
     if success:
         message = (f"optimal gait found: IPOPT {status} after {iters} iterations")
     else:
-        message = _failure_words(problem, status, info)
+        message = _failure_words(problem, status, info, kept)
     alpha = omega = beta = None
     if problem.parametric:
         alpha, omega, beta = (float(v) for v in parts["gp"][:, 0])
@@ -695,7 +726,7 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
         max_abs_joint=float(np.max(np.abs(refined.joint_coordinates))),
         heading_change=float(heading[-1] - heading[0]),
         constraint_violation=float(max(viol.values())), violations=viol,
-        grid=grid, refined=refined, objective=float(res["f"]),
+        grid=grid, refined=refined, objective=f_val, iterate=kept,
         state_names=problem.model.state_names, cpu_time=cpu, decision=w)
     if not success and problem.speed is not None and _allow_fallback:
         # Diagnose: the fastest gait under the remaining limits. It says how far the
