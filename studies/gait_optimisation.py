@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snakeocp.cli._common import to_jsonable
+from snakeocp._json import to_jsonable
 from snakeocp.gaits import Gait
 from snakeocp.models import make_model
 from snakeocp.ocp import (AMPLITUDE_EQUIVALENCE, DirectCollocation, GaitProblem,

@@ -3,29 +3,11 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 
-import numpy as np
+from .._json import to_jsonable
 
 __all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "Progress"]
-
-
-def to_jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
 
 
 def emit_json(obj) -> None:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._json import to_jsonable
 from ..gaits import Gait
 from ..trajectory import write_columns_csv
 
@@ -229,11 +230,7 @@ class GaitSolution:
         cols = data.columns(self.state_names)
         if path.suffix == ".json":
             path.write_text(json.dumps({**{k: v.tolist() for k, v in cols.items()},
-                                        "summary": _jsonable(self.to_dict())}))
+                                        "summary": to_jsonable(self.to_dict())}))
             return path
         return write_columns_csv(path, cols)
 
-
-def _jsonable(obj):
-    from ..cli._common import to_jsonable
-    return to_jsonable(obj)
