@@ -287,6 +287,8 @@ def plots(results, best, paper, out):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from snakeocp.plotting import apply_style
+    apply_style()
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex="col")
     for r, name in enumerate(MODELS):
         unit = "rad" if name == "complex" else "m"

@@ -55,6 +55,8 @@ def heatmap(ds, metric: str, x: str, y: str, *, ax=None, bins: int = 12, cmap="v
     """
     import matplotlib.pyplot as plt
 
+    from ..plotting import apply_style
+    apply_style()
     if metric not in METRICS:
         raise ValueError(f"unknown metric {metric!r}; metrics: {', '.join(METRICS)}")
     spec = json.loads(ds.attrs["spec"])
@@ -129,6 +131,8 @@ def speed_power_scatter(ds, *, speed: str = "mean_forward_velocity",
     """
     import matplotlib.pyplot as plt
 
+    from ..plotting import apply_style
+    apply_style()
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 4))
     names = [speed, power] + ([color] if color else [])
