@@ -43,6 +43,12 @@ class SimulationError(RuntimeError):
         self.trajectory = trajectory
 
 
+def _loop_symbols(model: Model):
+    """State, gait-parameter and coefficient symbols of ``model``'s closed loop."""
+    return (ca.SX.sym("x", model.n_x), ca.SX.sym("g", N_GAIT_PARAMS + model.n_links - 1),
+            ca.SX.sym("p", model.n_p))
+
+
 def closed_loop_functions(model: Model, kind: str) -> dict:
     """Symbolic closed loop of ``model`` under the joint PD of ``kind``.
 
@@ -56,9 +62,7 @@ def closed_loop_functions(model: Model, kind: str) -> dict:
         return model._cache[key]
     n, nq = model.n_links, model.n_q
     t = ca.SX.sym("t")
-    x = ca.SX.sym("x", model.n_x)
-    g = ca.SX.sym("g", N_GAIT_PARAMS + n - 1)
-    p = ca.SX.sym("p", model.n_p)
+    x, g, p = _loop_symbols(model)
     S = ca.DM(model.joint_selector)
     q, v = x[:nq], x[nq:]
     phi, phid = S @ q, S @ v
@@ -95,9 +99,7 @@ def _build_integrator(model: Model, kind: str, solver: str, grid: tuple[float, .
         return model._cache[key]
     n, nq = model.n_links, model.n_q
     tau = ca.SX.sym("tau")
-    x = ca.SX.sym("x", model.n_x)
-    g = ca.SX.sym("g", N_GAIT_PARAMS + n - 1)
-    p = ca.SX.sym("p", model.n_p)
+    x, g, p = _loop_symbols(model)
     seg = ca.SX.sym("seg", 2)                   # [t_start, duration]
     t = seg[0] + tau * seg[1]
     P = ca.vertcat(p, g, seg)
