@@ -31,16 +31,15 @@ import os
 import sys
 import time
 
-import numpy as np
-
 from snakeocp.gaits import Gait
 from snakeocp.models import make_model
-from snakeocp.ocp import (AMPLITUDE_EQUIVALENCE, DirectCollocation, GaitProblem,
-                          SolverOptions, grid_search, solve_gait, steady_state_metrics)
+from snakeocp.ocp import (COMPARISON_AMPLITUDE, DirectCollocation, GaitProblem,
+                          SolverOptions, grid_axes, grid_search, solve_gait,
+                          steady_state_metrics)
 from snakeocp.params import ComplexParams, ControlOrientedParams
 from snakeocp.scenarios import PAPER_AMPLITUDE
 
-MAX_AMP = {"control-oriented": 0.05, "complex": 0.05 / AMPLITUDE_EQUIVALENCE}
+MAX_AMP = COMPARISON_AMPLITUDE
 
 
 def say(msg: str) -> None:
@@ -60,11 +59,7 @@ def problem_for(name: str, links: int) -> GaitProblem:
 
 def bench_model(name: str, n_axis: int, intervals: int, links: int) -> dict:
     prob = problem_for(name, links)
-    A = MAX_AMP[name]
-    alphas = np.linspace(A / n_axis, A, n_axis)
-    omegas = np.linspace(0.5, 5.0, n_axis)
-    betas = np.linspace(math.radians(10), math.radians(90), n_axis)
-    grid = grid_search(prob, alphas, omegas, betas)
+    grid = grid_search(prob, *grid_axes(MAX_AMP[name], n_axis))
     U_grid = grid.best_metrics["mean_forward_velocity"]
     tr = DirectCollocation(intervals, 3)
     c0 = time.process_time()
@@ -72,12 +67,14 @@ def bench_model(name: str, n_axis: int, intervals: int, links: int) -> dict:
     cpu_opt = time.process_time() - c0
     if not sol.success:
         raise SystemExit(f"{name}: the optimisation failed: {sol.message}")
-    solve_parts = {}
-    for mode in ("structured", "casadi"):
-        s = solve_gait(prob, tr, SolverOptions(derivatives=mode), resimulate_solution=False)
-        solve_parts[mode] = {"build_s": s.cpu_time["build_solver"],
-                             "solve_s": s.cpu_time["solve"], "iterations": s.iterations,
-                             "mean_forward_velocity": s.mean_forward_velocity}
+    # the timed solve used the structured derivatives (the default); the same
+    # problem again with CasADi's AD on the whole NLP
+    ad_sol = solve_gait(prob, tr, SolverOptions(derivatives="casadi"),
+                        resimulate_solution=False)
+    solve_parts = {mode: {"build_s": s.cpu_time["build_solver"],
+                          "solve_s": s.cpu_time["solve"], "iterations": s.iterations,
+                          "mean_forward_velocity": s.mean_forward_velocity}
+                   for mode, s in (("structured", sol), ("casadi", ad_sol))}
     st, ad = solve_parts["structured"], solve_parts["casadi"]
     out = {
         "grid_points": int(len(grid.points)), "grid_feasible": int(grid.feasible.sum()),

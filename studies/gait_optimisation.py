@@ -22,18 +22,16 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
 from snakeocp._json import to_jsonable
 from snakeocp.gaits import Gait
 from snakeocp.models import make_model
-from snakeocp.ocp import (AMPLITUDE_EQUIVALENCE, DirectCollocation, GaitProblem,
+from snakeocp.ocp import (COMPARISON_AMPLITUDE, DirectCollocation, GaitProblem, grid_axes,
                           grid_search, solve_gait, steady_state_metrics, transfer_gait)
 from snakeocp.params import ComplexParams, ControlOrientedParams
 from snakeocp.scenarios import PAPER_AMPLITUDE
 
 MODELS = ("control-oriented", "complex")
-MAX_AMP = {"control-oriented": 0.05, "complex": 0.05 / AMPLITUDE_EQUIVALENCE}
+MAX_AMP = COMPARISON_AMPLITUDE
 
 
 def fmt_alpha(name, a):
@@ -135,16 +133,11 @@ def main(argv=None):
     print("\n== Brute force: grid of sinusoidal gaits, each simulated until settled")
     results["grid"] = {}
     n_co, n_cx = args.grid or ((5, 3) if args.quick else (10, 8))
-    sizes = {"control-oriented": (n_co,) * 3, "complex": (n_cx,) * 3}
+    sizes = {"control-oriented": n_co, "complex": n_cx}
     grid_ks = args.grid_intervals or sorted({10, K})
     for name, m in models.items():
         prob = problems[(name, "lateral")]
-        na, nw, nb = sizes[name]
-        A = MAX_AMP[name]
-        alphas = np.linspace(A / na, A, na)
-        omegas = np.linspace(0.5, 5.0, nw)
-        betas = np.linspace(math.radians(10), math.radians(90), nb)
-        grid = grid_search(prob, alphas, omegas, betas)
+        grid = grid_search(prob, *grid_axes(MAX_AMP[name], sizes[name]))
         bm = grid.best_metrics
         U_grid = bm["mean_forward_velocity"]
         ba = grid.best_point

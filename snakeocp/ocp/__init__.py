@@ -10,12 +10,13 @@ from .collocation import SCHEMES, DirectCollocation
 from .options import SolverOptions
 from .problem import OBJECTIVES, PATTERNS, POWER_CONVENTIONS, GaitProblem
 from .solution import GaitSolution, Resimulation, SampledGait
-from .evaluate import (AMPLITUDE_EQUIVALENCE, GridResult, grid_search,
-                       steady_state_metrics, transfer_gait)
+from .evaluate import (AMPLITUDE_EQUIVALENCE, COMPARISON_AMPLITUDE, GridResult, grid_axes,
+                       grid_search, steady_state_metrics, transfer_gait)
 from .solve import default_initial_gait, periodic_warm_start, resimulate, solve_gait
 
 __all__ = ["GaitProblem", "DirectCollocation", "SolverOptions", "GaitSolution",
            "SampledGait", "Resimulation", "solve_gait", "resimulate",
            "periodic_warm_start", "default_initial_gait", "PATTERNS", "OBJECTIVES",
            "POWER_CONVENTIONS", "SCHEMES", "steady_state_metrics", "grid_search",
-           "GridResult", "transfer_gait", "AMPLITUDE_EQUIVALENCE"]
+           "GridResult", "grid_axes", "transfer_gait", "AMPLITUDE_EQUIVALENCE",
+           "COMPARISON_AMPLITUDE"]

@@ -19,12 +19,16 @@ from ..scenarios import PAPER_AMPLITUDE
 from ..simulate import simulate
 from .problem import GaitProblem
 
-__all__ = ["steady_state_metrics", "grid_search", "GridResult", "transfer_gait",
-           "AMPLITUDE_EQUIVALENCE"]
+__all__ = ["steady_state_metrics", "grid_search", "grid_axes", "GridResult",
+           "transfer_gait", "AMPLITUDE_EQUIVALENCE", "COMPARISON_AMPLITUDE"]
 
 #: joint amplitude of the control-oriented model [m] per radian of the complex model
 #: that gives the same link angles: the paper's 0.043 m for 13.9 deg (Figs. 5-6)
 AMPLITUDE_EQUIVALENCE = PAPER_AMPLITUDE["control-oriented"] / PAPER_AMPLITUDE["complex"]
+
+#: the joint amplitude bound of the study and benchmark comparisons: 0.05 m for the
+#: control-oriented model and the equivalent angle (16.16 deg) for the complex one
+COMPARISON_AMPLITUDE = {"control-oriented": 0.05, "complex": 0.05 / AMPLITUDE_EQUIVALENCE}
 
 
 def steady_state_metrics(problem: GaitProblem, gait: Gait, *, settle_time: float = 30.0,
@@ -108,6 +112,14 @@ def _score(problem: GaitProblem, m: dict) -> tuple[bool, float]:
     else:
         val = -P_lim
     return ok, (val if ok else -math.inf)
+
+
+def grid_axes(alpha_max: float, n: int):
+    """The (alpha, omega, beta) axes of the brute-force grids of the study and the
+    benchmark, ``n`` points each: alpha in (0, alpha_max] (``alpha_max / n`` to
+    ``alpha_max``), omega from 0.5 to 5 rad/s, beta from 10 to 90 deg."""
+    return (np.linspace(alpha_max / n, alpha_max, n), np.linspace(0.5, 5.0, n),
+            np.linspace(math.radians(10), math.radians(90), n))
 
 
 def grid_search(problem: GaitProblem, alphas, omegas, betas, *, progress=None,
