@@ -14,7 +14,18 @@ import math
 import casadi as ca
 import numpy as np
 
-__all__ = ["IterateRecorder"]
+__all__ = ["IterateRecorder", "bound_violation"]
+
+
+def bound_violation(value, lower, upper) -> float:
+    """The largest amount by which ``value`` leaves ``[lower, upper]`` (elementwise):
+    0 inside, inf if any value is NaN (so a NaN never passes for feasible)."""
+    value = np.asarray(value, dtype=float)
+    if value.size == 0:
+        return 0.0
+    if np.isnan(value).any():
+        return math.inf
+    return float(max(0.0, np.max(lower - value), np.max(value - upper)))
 
 
 class IterateRecorder(ca.Callback):
@@ -70,14 +81,12 @@ class IterateRecorder(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def violation(self, x: np.ndarray, g: np.ndarray) -> float:
-        parts = [0.0]
-        if self.ng:
-            parts += [float(np.max(self.lbg - g)), float(np.max(g - self.ubg))]
-        if self.lbx is not None:
-            parts.append(float(np.max(self.lbx - x)))
-        if self.ubx is not None:
-            parts.append(float(np.max(x - self.ubx)))
-        return max(parts)
+        viol = bound_violation(g, self.lbg, self.ubg)
+        if self.lbx is not None or self.ubx is not None:
+            lo = -np.inf if self.lbx is None else self.lbx
+            hi = np.inf if self.ubx is None else self.ubx
+            viol = max(viol, bound_violation(x, lo, hi))
+        return viol
 
     def eval(self, arg):
         d = dict(zip(ca.nlpsol_out(), arg))
@@ -85,8 +94,6 @@ class IterateRecorder(ca.Callback):
         x = np.array(d["x"]).ravel()
         g = np.array(d["g"]).ravel()
         viol = self.violation(x, g)
-        if not math.isfinite(viol):
-            viol = math.inf
         self.count += 1
         self.last = (f, x.copy())
         if math.isfinite(f) and viol <= self.feas_tol and (self.best is None or f < self.best[0]):

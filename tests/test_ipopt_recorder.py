@@ -35,3 +35,11 @@ def test_infeasible_problem_keeps_the_least_violation():
     assert viol == rec.violation(xl, g) > 0
     g_last = np.array([x[0] + x[1], x[0] * x[1]])
     assert viol <= rec.violation(x, g_last) + 1e-12
+
+
+def test_bound_violation_counts_nan_as_infeasible():
+    from snakeocp._ipopt import bound_violation
+    assert bound_violation([0.5, 1.5], 0.0, 1.0) == 0.5
+    assert bound_violation([0.5], 0.0, 1.0) == 0.0
+    assert bound_violation([], 0.0, 1.0) == 0.0
+    assert bound_violation([0.5, np.nan], 0.0, 1.0) == np.inf

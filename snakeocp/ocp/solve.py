@@ -31,7 +31,7 @@ import numpy as np
 from ..gaits import Gait, JointPD, gait_parameter_vector
 from ..scenarios import PAPER_AMPLITUDE
 from ..simulate import closed_loop_functions, simulate
-from .._ipopt import IterateRecorder
+from .._ipopt import IterateRecorder, bound_violation
 from ._blas import blas_threads
 from .collocation import DirectCollocation
 from .options import SolverOptions
@@ -576,12 +576,10 @@ def _grids(nlp: _Transcribed, parts: dict, T: float, refine: int):
 def _violations(nlp: _Transcribed, gval: np.ndarray, w: np.ndarray) -> dict:
     out, off = {}, 0
     for name, n in nlp.groups:
-        seg = gval[off:off + n]
-        lo, hi = nlp.lbg[off:off + n], nlp.ubg[off:off + n]
-        out[name] = float(np.max(np.concatenate([[0.0], lo - seg, seg - hi])))
+        sl = slice(off, off + n)
+        out[name] = bound_violation(gval[sl], nlp.lbg[sl], nlp.ubg[sl])
         off += n
-    out["variable_bounds"] = float(np.max(np.concatenate(
-        [[0.0], nlp.lbw - w, w - nlp.ubw])))
+    out["variable_bounds"] = bound_violation(w, nlp.lbw, nlp.ubw)
     return out
 
 
