@@ -67,14 +67,17 @@ def bench_model(name: str, n_axis: int, intervals: int, links: int) -> dict:
     cpu_opt = time.process_time() - c0
     if not sol.success:
         raise SystemExit(f"{name}: the optimisation failed: {sol.message}")
-    # the timed solve used the structured derivatives (the default); the same
-    # problem again with CasADi's AD on the whole NLP
-    ad_sol = solve_gait(prob, tr, SolverOptions(derivatives="casadi"),
-                        resimulate_solution=False)
-    solve_parts = {mode: {"build_s": s.cpu_time["build_solver"],
-                          "solve_s": s.cpu_time["solve"], "iterations": s.iterations,
-                          "mean_forward_velocity": s.mean_forward_velocity}
-                   for mode, s in (("structured", sol), ("casadi", ad_sol))}
+    # Both derivative paths solved again, one after the other, for a like-for-like
+    # comparison: the timed solve above is the process's first IPOPT solve and
+    # carries one-time costs (plugin loading, first MUMPS set-up) that reusing its
+    # timings would charge to the structured path alone (measured: 0.32 s against
+    # 0.21 s for the same control-oriented solve).
+    solve_parts = {}
+    for mode in ("structured", "casadi"):
+        s = solve_gait(prob, tr, SolverOptions(derivatives=mode), resimulate_solution=False)
+        solve_parts[mode] = {"build_s": s.cpu_time["build_solver"],
+                             "solve_s": s.cpu_time["solve"], "iterations": s.iterations,
+                             "mean_forward_velocity": s.mean_forward_velocity}
     st, ad = solve_parts["structured"], solve_parts["casadi"]
     out = {
         "grid_points": int(len(grid.points)), "grid_feasible": int(grid.feasible.sum()),
