@@ -175,13 +175,13 @@ def _step_until_failure(model, controller, solver, rtol, atol, max_steps, p, g, 
     """
     F1 = _build_integrator(model, controller.kind, solver, (1.0,), rtol, atol, max_steps)
     t_prev = ta
-    for t_next in pts:
+    for t_next, kept in zip(pts, keep):
         args = _integrator_args(controller, solver, fns, x, g, p, t_prev, t_next - t_prev)
         try:
             x = np.array(F1(**args)["xf"]).ravel()
         except RuntimeError as err:
             return x, (t_prev, t_next), _explain(err, max_steps)
-        if keep[list(pts).index(t_next)]:
+        if kept:
             times.append(t_next)
             states.append(x.copy())
         t_prev = t_next
@@ -249,6 +249,7 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
         inside = t_all[(t_all > ta + 1e-12) & (t_all < tb - 1e-12)]
         pts = np.concatenate([inside, [tb]])
         grid = tuple(np.round((pts - ta) / (tb - ta), 12))
+        keep = np.isin(pts, t_all)          # the segment end may not be an output time
         F = _build_integrator(model, controller.kind, solver, grid, rtol, atol, max_steps)
         args = _integrator_args(controller, solver, fns, x, g, p, ta, tb - ta)
         try:
@@ -257,8 +258,8 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
             # redo the segment one output interval at a time, keeping every sample
             # reached before the failure
             x, failed, why = _step_until_failure(model, controller, solver, rtol, atol,
-                                                 max_steps, p, g, x, ta, pts,
-                                                 np.isin(pts, t_all), times, states, fns)
+                                                 max_steps, p, g, x, ta, pts, keep,
+                                                 times, states, fns)
             if failed is not None:
                 status = (f"integrator {solver} failed between t = {failed[0]:.6g} s and "
                           f"t = {failed[1]:.6g} s (offset phi_0 = {phi0:g}): {why}")
@@ -273,7 +274,6 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
             break
         else:
             xs = np.array(res["xf"]).T
-            keep = np.isin(pts, t_all)
             times.extend(pts[keep])
             states.extend(xs[keep])
             x = xs[-1]
