@@ -103,6 +103,11 @@ class OffsetSchedule:
     def to_dict(self) -> dict:
         return {"intervals": [list(iv) for iv in self.intervals], "base": self.base}
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "OffsetSchedule":
+        """The inverse of :meth:`to_dict`."""
+        return cls(tuple(tuple(iv) for iv in d.get("intervals", ())), d.get("base", 0.0))
+
 
 @dataclass(frozen=True)
 class Gait:
@@ -157,6 +162,12 @@ class Gait:
         return {"pattern": self.pattern, "amplitude": self.amplitude,
                 "frequency": self.frequency, "phase_shift": self.phase_shift,
                 "offset": self.offset.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Gait":
+        """The inverse of :meth:`to_dict` (e.g. a trajectory's ``settings["gait"]``)."""
+        return cls(d["pattern"], d["amplitude"], d["frequency"], d["phase_shift"],
+                   OffsetSchedule.from_dict(d.get("offset", {})))
 
 
 @dataclass(frozen=True)

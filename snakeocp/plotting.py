@@ -63,15 +63,12 @@ def _as_list(trajectories):
 
 def _reference(traj):
     """The gait reference ``phi*`` of ``traj`` from its settings, or None."""
-    from .gaits import Gait, OffsetSchedule
+    from .gaits import Gait
 
     g = traj.settings.get("gait")
     if not g:
         return None
-    off = g.get("offset", {})
-    gait = Gait(g["pattern"], g["amplitude"], g["frequency"], g["phase_shift"],
-                OffsetSchedule(tuple(tuple(iv) for iv in off.get("intervals", ())),
-                               off.get("base", 0.0)))
+    gait = Gait.from_dict(g)
     return gait.reference(traj.t, traj.joint_coordinates.shape[1] + 1)[0]
 
 

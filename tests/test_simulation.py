@@ -100,3 +100,10 @@ def test_trajectory_layout_and_export(tmp_path):
     np.testing.assert_allclose(ds["x"].values, tr.x)
     assert ds["cm_position"].attrs["units"] == "m"
     assert ds.attrs["model"] == "complex"
+
+
+def test_gait_round_trips_through_its_dict():
+    g = Gait("eel", 0.2, 2.1, 0.7, OffsetSchedule(((40.0, 70.0, 0.05), (130.0, 160.0, -0.05)),
+                                                   0.01))
+    assert Gait.from_dict(g.to_dict()) == g
+    assert Gait.from_dict(Gait("lateral", 0.1, 2.0, 0.5).to_dict()).offset(np.array([3.0])) == 0

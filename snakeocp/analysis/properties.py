@@ -149,11 +149,7 @@ def link_kinematics(model: Model, traj: Trajectory, window, controller: JointPD 
     controller = controller or JointPD(**{k: traj.settings["controller"][k]
                                           for k in ("kp", "kd", "kind")})
     if gait is None:
-        from ..gaits import OffsetSchedule
-        gd = traj.settings["gait"]
-        gait = Gait(gd["pattern"], gd["amplitude"], gd["frequency"], gd["phase_shift"],
-                    OffsetSchedule(tuple(tuple(iv) for iv in gd["offset"]["intervals"]),
-                                   gd["offset"]["base"]))
+        gait = Gait.from_dict(traj.settings["gait"])
     m = traj.window_mask(window)
     t, x, p = traj.t[m], traj.x[m], traj.params
     k = t.size
