@@ -117,7 +117,7 @@ def plot_power(trajectories, absolute: bool = True, t_range=None):
         st = _style(tr, i)
         ax.plot(tr.t, tr.power, **{**st, "linewidth": 0.8})
         if absolute:
-            ax.plot(tr.t, np.sum(np.abs(tr.u * tr.joint_velocities), axis=1),
+            ax.plot(tr.t, tr.absolute_power,
                     color=st["color"], linestyle=":", linewidth=0.8,
                     label=st["label"] + ", $\\sum|u_i\\dot\\phi_i|$")
     ax.set(xlabel="t [s]", ylabel="actuator power [W]", title="actuator power")

@@ -108,13 +108,14 @@ class Trajectory:
         """Mean CM speed along the heading over ``window`` [m/s]."""
         return self.time_average(self.forward_velocity, window)
 
+    @property
+    def absolute_power(self) -> np.ndarray:
+        """``sum_i |u_i phi_dot_i|`` [W], (K,): the power with no regeneration."""
+        return np.sum(np.abs(self.u * self.joint_velocities), axis=1)
+
     def mean_power(self, window: tuple[float, float], absolute: bool = False) -> float:
         """Mean actuator power [W]; ``absolute`` uses ``sum |u_i phi_dot_i|``."""
-        if absolute:
-            p = np.sum(np.abs(self.u * self.joint_velocities), axis=1)
-        else:
-            p = self.power
-        return self.time_average(p, window)
+        return self.time_average(self.absolute_power if absolute else self.power, window)
 
     def heading_change(self, window: tuple[float, float]) -> float:
         """Change of heading between the two ends of ``window`` [rad], each end

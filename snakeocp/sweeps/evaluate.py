@@ -118,7 +118,7 @@ def trajectory_metrics(traj, period: float, average_periods: int, robot_mass: fl
         turning = (h[-1] - h[0]) / ((average_periods - 1) * period)
     else:
         turning = math.nan
-    abs_power = np.sum(np.abs(traj.u * traj.joint_velocities), axis=1)
+    abs_power = traj.absolute_power
     if t[-1] - t[0] >= 2 * period - 1e-9 * period:
         v2 = _period_means(t, traj.forward_velocity, period, 2)
         p2 = _period_means(t, abs_power, period, 2)
