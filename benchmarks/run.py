@@ -219,7 +219,7 @@ def check_baseline(model_name, n_states=200, seed=0):
 def bench_fig5(model_name, tol, repeats):
     params = ComplexParams.paper() if model_name == "complex" else ControlOrientedParams.paper()
     sc = paper_scenario("fig5", model_name)
-    timepts = np.linspace(0.0, sc.t_final, int(round(sc.t_final / sc.dt)) + 1)
+    timepts = sc.timepts()
     with Instrument({"record_time": True}) as ins:
         t0 = time.perf_counter()
         model = make_model(model_name, params)
@@ -351,7 +351,7 @@ def _bench_jit(tol, repeats, plain_wall, plain_integ, flag):
     jit_opts = {"jit": True, "compiler": "shell", "jit_temp_suffix": True,
                 "jit_options": {"compiler": "gcc", "flags": [flag], "verbose": False}}
     sc = paper_scenario("fig5", "complex")
-    timepts = np.linspace(0.0, sc.t_final, int(round(sc.t_final / sc.dt)) + 1)
+    timepts = sc.timepts()
     with Instrument(jit_opts) as ins:
         model = make_model("complex", ComplexParams.paper())
         # the torque function evaluated at every sample, compiled

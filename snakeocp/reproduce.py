@@ -5,8 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
-
 from .models import make_model
 from .reports import trajectory_summary
 from .scenarios import paper_scenario
@@ -22,7 +20,7 @@ def run_scenario(name: str, model_name: str, *, solver="idas", rtol=1e-8, atol=1
     """Simulate the paper's scenario ``name`` on ``model_name``; returns (traj, summary)."""
     sc = paper_scenario(name, model_name)
     model = model or make_model(model_name, params)
-    timepts = np.linspace(0.0, sc.t_final, int(round(sc.t_final / sc.dt)) + 1)
+    timepts = sc.timepts()
     traj = simulate(model, sc.gait, sc.controller, timepts=timepts, params=params,
                     solver=solver, rtol=rtol, atol=atol, progress=progress)
     return traj, trajectory_summary(traj, sc.velocity_window, sc.turns)

@@ -13,13 +13,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .gaits import Gait, JointPD, OffsetSchedule
 
-__all__ = ["Scenario", "paper_scenario", "SCENARIOS", "PAPER_AMPLITUDE"]
+__all__ = ["Scenario", "paper_scenario", "sample_times", "SCENARIOS", "PAPER_AMPLITUDE"]
 
 SCENARIOS = ("fig5", "fig6", "fig2", "fig2-eel")
 #: amplitudes of Figs. 5 and 6: both give link angles of about 20 deg
 PAPER_AMPLITUDE = {"complex": math.radians(13.9), "control-oriented": 0.043}
+
+
+def sample_times(t_final: float, dt: float) -> np.ndarray:
+    """Output times 0, dt, ..., t_final (``t_final / dt`` rounded to whole steps)."""
+    return np.linspace(0.0, t_final, int(round(t_final / dt)) + 1)
 
 
 @dataclass(frozen=True)
@@ -45,6 +52,10 @@ class Scenario:
     dt: float = 0.05
     velocity_window: tuple[float, float] = (20.0, 40.0)
     turns: tuple[tuple[float, float], ...] = ()
+
+    def timepts(self) -> np.ndarray:
+        """The output times of the run, 0 to ``t_final`` every ``dt``."""
+        return sample_times(self.t_final, self.dt)
 
 
 def paper_scenario(name: str, model: str = "complex") -> Scenario:

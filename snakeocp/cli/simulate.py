@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ..gaits import Gait, JointPD, OffsetSchedule
 from ..models import make_model
 from ..reports import trajectory_summary
-from ..scenarios import SCENARIOS, paper_scenario
+from ..scenarios import SCENARIOS, paper_scenario, sample_times
 from ..simulate import simulate
 from ._common import Progress, add_json_flag, emit_json, info
 
@@ -115,7 +113,7 @@ def resolve_run(args):
         raise ValueError("--quadratic-drag, --current and --added-mass apply to the complex "
                          "model only")
     model = make_model(args.model, params, **options)
-    timepts = np.linspace(0.0, tf, int(round(tf / dt)) + 1)
+    timepts = sample_times(tf, dt)
     if window is not None and window[1] > tf:
         window = None
     return model, gait, ctrl, timepts, params, window, list(turns)
