@@ -21,7 +21,23 @@ __all__ = [
     "check_finite",
     "check_positive",
     "check_nonnegative",
+    "MODEL_NAMES",
+    "canonical_model_name",
+    "params_class",
+    "paper_params",
 ]
+
+#: the two models, by their canonical names
+MODEL_NAMES = ("complex", "control-oriented")
+
+
+def canonical_model_name(name) -> str | None:
+    """``"complex"`` or ``"control-oriented"`` for a model name as users write it
+    (any case, ``_`` for ``-``, the aliases ``control`` and ``co``); None if unknown."""
+    key = str(name).replace("_", "-").lower()
+    if key in ("control", "co"):
+        key = "control-oriented"
+    return key if key in MODEL_NAMES else None
 
 
 def check_finite(name: str, value: float) -> float:
@@ -254,3 +270,13 @@ class ControlOrientedParams:
 
     def coefficients(self) -> dict:
         return {k: getattr(self, k) for k in self.COEFFICIENTS}
+
+
+def params_class(model: str):
+    """The coefficient class of ``model`` (a canonical name)."""
+    return ComplexParams if model == "complex" else ControlOrientedParams
+
+
+def paper_params(model: str, n_links: int = 10):
+    """The paper's coefficients of ``model`` (a canonical name) for ``n_links`` links."""
+    return params_class(model).paper(n_links)

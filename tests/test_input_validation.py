@@ -110,3 +110,14 @@ def test_cli_bad_input_is_a_clear_error():
     assert r.returncode == 2
     assert "n_links must be in [2, 100]" in r.stderr
     assert r.stdout == ""
+
+
+def test_model_names_as_users_write_them():
+    from snakeocp.models import cached_model
+    from snakeocp.params import canonical_model_name
+    assert canonical_model_name("Control_Oriented") == "control-oriented"
+    assert canonical_model_name("co") == "control-oriented"
+    assert canonical_model_name("COMPLEX") == "complex"
+    assert canonical_model_name("snake") is None
+    m = cached_model("co", 4)
+    assert m is cached_model("control-oriented", 4) and m.n_links == 4

@@ -1,19 +1,36 @@
 """The two snake-robot models, each a :class:`Model` of CasADi Functions."""
 
+from ..params import canonical_model_name, paper_params
 from .base import Model
 from .complex import complex_model
 from .control_oriented import control_oriented_model
 
-__all__ = ["Model", "complex_model", "control_oriented_model", "make_model"]
+__all__ = ["Model", "complex_model", "control_oriented_model", "make_model", "cached_model"]
+
+_CACHED: dict = {}
 
 
 def make_model(name: str, params=None, **options) -> Model:
     """Build a model by name: ``"complex"`` or ``"control-oriented"``."""
-    key = name.replace("_", "-").lower()
+    key = canonical_model_name(name)
     if key == "complex":
         return complex_model(params, **options)
-    if key in ("control-oriented", "control", "co"):
+    if key == "control-oriented":
         if options:
             raise ValueError(f"the control-oriented model takes no options, got {sorted(options)}")
         return control_oriented_model(params)
     raise ValueError(f"model must be 'complex' or 'control-oriented', got {name!r}")
+
+
+def cached_model(name: str, n_links: int, options: dict | None = None) -> Model:
+    """The process-wide model of ``name`` with the paper's coefficients for
+    ``n_links`` links and ``options``, built once. Its integrators are cached on
+    it, so callers that pass their coefficients as ``params`` (as every simulation
+    does) reuse one model and its integrators for any coefficient values."""
+    options = dict(options or {})
+    key = (canonical_model_name(name) or name, int(n_links), tuple(sorted(options.items())))
+    m = _CACHED.get(key)
+    if m is None:
+        m = make_model(key[0], paper_params(key[0], int(n_links)), **options)
+        _CACHED[key] = m
+    return m

@@ -43,7 +43,7 @@ import warnings
 import numpy as np
 
 from ..gaits import Gait, JointPD
-from ..models import make_model
+from ..models import cached_model
 from ..params import ComplexParams, ControlOrientedParams
 from ..simulate import simulate
 
@@ -60,21 +60,10 @@ METRIC_UNITS = {"mean_forward_velocity": "m/s", "mean_power": "W",
 VELOCITY_FLOOR = 1e-4     # m/s
 POWER_FLOOR = 1e-6        # W
 
-_MODELS: dict = {}
 _LOCK = threading.Lock()  # one evaluation at a time per process (threaded Dask workers)
 
-
-def get_model(model: str, n_links: int, options: dict):
-    """The process-wide cached model for ``(model, n_links, options)``."""
-    key = (model, int(n_links), tuple(sorted(options.items())))
-    m = _MODELS.get(key)
-    if m is None:
-        if model == "complex":
-            m = make_model(model, ComplexParams.paper(int(n_links)), **options)
-        else:
-            m = make_model(model, ControlOrientedParams.paper(int(n_links)))
-        _MODELS[key] = m
-    return m
+#: the process-wide cached model for ``(model, n_links, options)``
+get_model = cached_model
 
 
 def _params(model: str, values: dict):

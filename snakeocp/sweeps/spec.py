@@ -38,12 +38,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..gaits import PATTERNS
-from ..params import ComplexParams, ControlOrientedParams
+from ..params import MODEL_NAMES, ComplexParams, ControlOrientedParams, canonical_model_name
 from ..scenarios import PAPER_AMPLITUDE
 
 __all__ = ["SweepSpec", "GAIT_PARAMETERS", "MODELS", "sweepable_names"]
 
-MODELS = ("complex", "control-oriented")
+MODELS = MODEL_NAMES
 #: gait and controller parameters every model accepts
 GAIT_PARAMETERS = ("alpha", "omega", "beta", "offset", "n_links", "kp", "kd")
 _ALIASES = {"N": "n_links"}
@@ -75,10 +75,8 @@ def unit_of(model: str, name: str) -> str:
 
 
 def _model_key(model: str) -> str:
-    key = str(model).replace("_", "-").lower()
-    if key in ("control", "co"):
-        key = "control-oriented"
-    if key not in MODELS:
+    key = canonical_model_name(model)
+    if key is None:
         raise ValueError(f"model must be one of {MODELS}, got {model!r}")
     return key
 
