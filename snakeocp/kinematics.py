@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["matrix_A", "matrix_D", "matrix_Dbar", "matrix_K", "joint_from_links"]
+__all__ = ["matrix_A", "matrix_D", "matrix_Dbar", "matrix_K"]
 
 
 def matrix_A(n_links: int) -> np.ndarray:
@@ -44,7 +44,3 @@ def matrix_K(n_links: int) -> np.ndarray:
     a, d = matrix_A(n_links), matrix_D(n_links)
     return a.T @ np.linalg.inv(d @ d.T) @ d
 
-
-def joint_from_links(link_values: np.ndarray) -> np.ndarray:
-    """``phi_i = q_{i+1} - q_i`` along the last axis."""
-    return np.diff(np.asarray(link_values), axis=-1)

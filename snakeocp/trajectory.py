@@ -76,10 +76,6 @@ class Trajectory:
     settings: dict = field(default_factory=dict)
     status: str = "success"
 
-    SERIES = ("cm_position", "cm_velocity", "heading", "forward_velocity", "link_x",
-              "link_y", "link_angles", "joint_coordinates", "joint_velocities", "u",
-              "power")
-
     @property
     def success(self) -> bool:
         return self.status == "success"
