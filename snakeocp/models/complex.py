@@ -23,7 +23,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..kinematics import matrix_A, matrix_D, matrix_K
+from ..kinematics import matrix_D, matrix_K
 from ..params import ComplexParams
 from .base import Model, build_model
 
@@ -64,17 +64,16 @@ def link_fluid_forces(theta, theta_dot, xd, yd, xdd, ydd, coeffs, *,
     # linear drag, eq. (2d-f), on the relative velocity
     fx += -((c_t * c**2 + c_n * s**2) * vrx + (c_t - c_n) * s * c * vry)
     fy += -((c_t - c_n) * s * c * vrx + (c_t * s**2 + c_n * c**2) * vry)
+    # relative velocity in the link frame (tangential, normal)
+    vt = c * vrx + s * vry
+    vn = -s * vrx + c * vry
     if quadratic_drag:
-        vt = c * vrx + s * vry
-        vn = -s * vrx + c * vry
         ft = -coeffs["c_t2"] * vt * ca.fabs(vt)
         fn = -coeffs["c_n2"] * vn * ca.fabs(vn)
         fx += c * ft - s * fn
         fy += s * ft + c * fn
     tau = 0 * theta
     if added_mass == "kirchhoff":
-        vt = c * vrx + s * vry
-        vn = -s * vrx + c * vry
         # -mu_n (d/dt v_n)_body n + omega x p_A:  +mu_n theta_dot v_t n + mu_n theta_dot v_n t
         fx += mu_n * theta_dot * (vt * (-s) + vn * c)
         fy += mu_n * theta_dot * (vt * c + vn * s)
@@ -100,7 +99,7 @@ def complex_model(params: ComplexParams | None = None, *, quadratic_drag: bool =
     """
     params = params or ComplexParams.paper()
     n = params.n_links
-    A, D, K = (ca.DM(M) for M in (matrix_A(n), matrix_D(n), matrix_K(n)))
+    D, K = ca.DM(matrix_D(n)), ca.DM(matrix_K(n))
     e = ca.DM.ones(n)
 
     p = ca.SX.sym("p", len(ComplexParams.SYMBOLS))
