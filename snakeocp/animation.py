@@ -82,8 +82,8 @@ def frame_indices(t: np.ndarray, *, fps: float, speedup: float,
 
 
 def _label(traj: Trajectory) -> str:
-    from .plotting import MODEL_STYLE
-    return MODEL_STYLE.get(traj.model, {}).get("label", traj.model)
+    from .plotting import model_style
+    return model_style(traj.model)["label"]
 
 
 class _Panel:
@@ -167,9 +167,9 @@ def animate(trajectories, *, fps: float = 20.0, speedup: float = 10.0,
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation
 
-    from .plotting import MODEL_STYLE, apply_style
+    from .plotting import MODEL_STYLE, _as_list, apply_style
 
-    trajs = [trajectories] if isinstance(trajectories, Trajectory) else list(trajectories)
+    trajs = _as_list(trajectories)
     if not trajs:
         raise ValueError("animate needs at least one trajectory")
     if view is not None and not (np.isfinite(view) and view > 0):
