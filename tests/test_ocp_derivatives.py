@@ -14,7 +14,7 @@ import pytest
 
 from snakeocp.models import make_model
 from snakeocp.ocp import DirectCollocation, GaitProblem, SolverOptions
-from snakeocp.ocp.solve import _StructuredDerivatives, _Transcribed
+from snakeocp.ocp.solve import _objective, _StructuredDerivatives, _Transcribed
 from snakeocp.params import ComplexParams, ControlOrientedParams
 
 N = 4
@@ -36,13 +36,7 @@ def _model(name):
 def test_structured_derivatives_match_casadi_ad(name, pattern, objective, limits):
     prob = GaitProblem(_model(name), pattern, objective, **limits)
     nlp = _Transcribed(prob, DirectCollocation(3, 2))
-    if objective == "speed":
-        f = -nlp.mean_u
-    elif objective == "cot":
-        f = nlp.P_obj / nlp.mean_u
-    else:
-        f = nlp.P_obj
-    f = f + 0.3 * ca.sumsqr(nlp.sym["Vc"])          # a term in the decision variables
+    f = _objective(nlp, objective) + 0.3 * ca.sumsqr(nlp.sym["Vc"])
     sd = _StructuredDerivatives(nlp, f)
     rng = np.random.default_rng(7)
     w = rng.normal(scale=0.3, size=nlp.n_w)

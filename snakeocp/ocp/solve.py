@@ -583,6 +583,16 @@ def _violations(nlp: _Transcribed, gval: np.ndarray, w: np.ndarray) -> dict:
     return out
 
 
+def _objective(nlp: _Transcribed, objective: str, u_scale: float = 1.0,
+               p_scale: float = 1.0):
+    """The objective to minimise, in units of the given speed and power scales."""
+    if objective == "speed":
+        return -nlp.mean_u / u_scale
+    if objective == "cot":
+        return (nlp.P_obj / nlp.mean_u) / (p_scale / u_scale)
+    return nlp.P_obj / p_scale
+
+
 #: largest constraint violation for which an iterate counts as feasible when the
 #: best iterate of a failed solve is chosen
 FEASIBLE = 1e-6
@@ -656,12 +666,7 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
     u_scale = max(abs(float(U0[0])), 1e-3) * options.objective_scale
     P_warm = float(P0[0] if problem.power == "signed" else Pa0[0])
     p_scale = max(abs(P_warm), 1e-6) * options.objective_scale
-    if problem.objective == "speed":
-        J = -nlp.mean_u / u_scale
-    elif problem.objective == "cot":
-        J = (nlp.P_obj / nlp.mean_u) / (p_scale / u_scale)
-    else:
-        J = nlp.P_obj / p_scale
+    J = _objective(nlp, problem.objective, u_scale, p_scale)
     if not problem.parametric and problem.smoothing > 0:
         S = ca.DM(problem.model.joint_selector)
         acc = S @ nlp.sym["Vc"]                                   # nu x K d
