@@ -50,7 +50,7 @@ import baseline_numpy as bn  # noqa: E402
 import snakeocp.simulate as sim  # noqa: E402
 from snakeocp.gaits import amplitude_profile  # noqa: E402
 from snakeocp.models import make_model  # noqa: E402
-from snakeocp.params import ComplexParams, ControlOrientedParams  # noqa: E402
+from snakeocp.params import ComplexParams, paper_params  # noqa: E402
 from snakeocp.scenarios import paper_scenario  # noqa: E402
 
 
@@ -193,7 +193,7 @@ def _baseline_torques(rhs, model_name, gait, t, x):
 
 def check_baseline(model_name, n_states=200, seed=0):
     """Largest relative difference of the numpy closed loop and snakeocp's, random states."""
-    params = ComplexParams.paper() if model_name == "complex" else ControlOrientedParams.paper()
+    params = paper_params(model_name)
     if model_name == "complex":
         params = params.replace(lambda_3=2.2629e-5)        # exercise the nonlinear torque too
     model = make_model(model_name, params)
@@ -217,7 +217,7 @@ def check_baseline(model_name, n_states=200, seed=0):
 
 
 def bench_fig5(model_name, tol, repeats):
-    params = ComplexParams.paper() if model_name == "complex" else ControlOrientedParams.paper()
+    params = paper_params(model_name)
     sc = paper_scenario("fig5", model_name)
     timepts = sc.timepts()
     with Instrument({"record_time": True}) as ins:

@@ -25,7 +25,7 @@ import tomllib
 from dataclasses import fields
 from pathlib import Path
 
-from .params import ComplexParams, ControlOrientedParams
+from .params import params_class
 
 __all__ = ["load_coefficient_file", "load_params", "save_coefficient_file"]
 
@@ -56,7 +56,7 @@ def load_params(path, model: str, n_links: int = 10):
     if declared is not None and declared != model:
         raise ValueError(f"{path}: the file is for model {declared!r}, not {model!r}")
     table = data.get("coefficients", {k: v for k, v in data.items() if k != "model"})
-    cls = ComplexParams if model == "complex" else ControlOrientedParams
+    cls = params_class(model)
     allowed = {f.name for f in fields(cls)}
     values = {}
     for key, val in table.items():

@@ -7,7 +7,7 @@ import sys
 
 from .._json import to_jsonable
 
-__all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "Progress"]
+__all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "model_params", "Progress"]
 
 
 def emit_json(obj) -> None:
@@ -23,6 +23,15 @@ def info(msg: str) -> None:
 def add_json_flag(parser) -> None:
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object (SI units) on stdout")
+
+
+def model_params(model: str, n_links: int, path=None):
+    """The coefficients of ``model``: the file at ``path`` if given, else the paper's."""
+    if path:
+        from ..coefficients import load_params
+        return load_params(path, model, n_links=n_links)
+    from ..params import paper_params
+    return paper_params(model, n_links)
 
 
 class Progress:

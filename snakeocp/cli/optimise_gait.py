@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from ._common import add_json_flag, emit_json, info
+from ._common import add_json_flag, emit_json, info, model_params
 
 
 def register(sub) -> None:
@@ -58,11 +58,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..coefficients import load_params
     from ..gaits import JointPD
     from ..models import make_model
     from ..ocp import DirectCollocation, GaitProblem, SolverOptions, solve_gait
-    from ..params import ComplexParams, ControlOrientedParams
 
     if args.links < 2:
         raise ValueError(f"--links must be an integer >= 2, got {args.links}")
@@ -74,11 +72,7 @@ def run(args) -> int:
             raise ValueError("--max-amplitude-deg applies to the complex model only (the "
                              "control-oriented joints are lengths in m)")
         max_amp = math.radians(args.max_amplitude_deg)
-    if args.params:
-        params = load_params(args.params, args.model, n_links=args.links)
-    else:
-        params = (ComplexParams.paper(args.links) if args.model == "complex"
-                  else ControlOrientedParams.paper(args.links))
+    params = model_params(args.model, args.links, args.params)
     model = make_model(args.model, params)
     problem = GaitProblem(
         model, pattern=args.pattern, objective=args.objective, max_amplitude=max_amp,

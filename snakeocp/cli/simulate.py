@@ -9,7 +9,7 @@ from ..models import make_model
 from ..reports import trajectory_summary
 from ..scenarios import SCENARIOS, paper_scenario, sample_times
 from ..simulate import simulate
-from ._common import Progress, add_json_flag, emit_json, info
+from ._common import Progress, add_json_flag, emit_json, info, model_params
 
 
 def _offset_interval(text: str):
@@ -59,9 +59,6 @@ def add_gait_arguments(p) -> None:
 
 def resolve_run(args):
     """(model, gait, controller, timepts, params, window, turns) from parsed arguments."""
-    from ..params import ComplexParams, ControlOrientedParams
-    from ..coefficients import load_params
-
     n = args.links if args.links is not None else 10
     if args.scenario:
         sc = paper_scenario(args.scenario, args.model)
@@ -98,11 +95,7 @@ def resolve_run(args):
         raise ValueError(f"--t-final must be > 0 s, got {tf}")
     if not (math.isfinite(dt) and 0 < dt <= tf):
         raise ValueError(f"--dt must be in (0, t_final] s, got {dt}")
-    if args.params:
-        params = load_params(args.params, args.model, n_links=n)
-    else:
-        params = (ComplexParams.paper(n) if args.model == "complex"
-                  else ControlOrientedParams.paper(n))
+    params = model_params(args.model, n, args.params)
     options = {}
     if args.model == "complex":
         options = dict(quadratic_drag=args.quadratic_drag, current=args.current is not None,

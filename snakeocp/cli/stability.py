@@ -9,7 +9,7 @@ import numpy as np
 from ..gaits import Gait, JointPD
 from ..models import make_model
 from ..scenarios import PAPER_AMPLITUDE
-from ._common import add_json_flag, emit_json, info
+from ._common import add_json_flag, emit_json, info, model_params
 
 
 def register(sub) -> None:
@@ -60,8 +60,6 @@ def _pick(deg, rad, default):
 
 def run(args) -> int:
     from ..analysis import ShootingError, analyse_straight, find_periodic_orbit
-    from ..coefficients import load_params
-    from ..params import ComplexParams, ControlOrientedParams
 
     if args.links < 2:
         raise ValueError(f"--links must be an integer >= 2, got {args.links}")
@@ -74,11 +72,7 @@ def run(args) -> int:
     beta = _pick(args.beta_deg, args.beta, math.radians(40.0))
     gait = Gait(args.pattern, alpha, omega, beta, args.offset)
     ctrl = JointPD(args.kp, args.kd, "acceleration")
-    if args.params:
-        params = load_params(args.params, args.model, n_links=args.links)
-    else:
-        params = (ComplexParams.paper(args.links) if args.model == "complex"
-                  else ControlOrientedParams.paper(args.links))
+    params = model_params(args.model, args.links, args.params)
     model = make_model(args.model, params)
 
     out = {"model": model.name, "gait": gait.to_dict(),

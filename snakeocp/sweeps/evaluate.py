@@ -44,7 +44,7 @@ import numpy as np
 
 from ..gaits import Gait, JointPD
 from ..models import cached_model
-from ..params import ComplexParams, ControlOrientedParams
+from ..params import params_class
 from ..simulate import simulate
 
 __all__ = ["evaluate_point", "get_model", "METRICS", "VELOCITY_FLOOR", "POWER_FLOOR"]
@@ -70,12 +70,11 @@ def _params(model: str, values: dict):
     n = int(values["n_links"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")        # c_n <= c_t is a legitimate sweep point
+        cls = params_class(model)
+        kw = {k: values[k] for k in cls.SYMBOLS if not k.startswith("current")}
         if model == "complex":
-            kw = {k: values[k] for k in ComplexParams.SYMBOLS if not k.startswith("current")}
-            return ComplexParams(n_links=n, current=(values["current_x"], values["current_y"]),
-                                 **kw)
-        return ControlOrientedParams(n_links=n, **{k: values[k]
-                                                   for k in ControlOrientedParams.SYMBOLS})
+            kw["current"] = (values["current_x"], values["current_y"])
+        return cls(n_links=n, **kw)
 
 
 def _period_means(t, y, period, n_periods_back):

@@ -38,7 +38,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..gaits import PATTERNS
-from ..params import MODEL_NAMES, ComplexParams, ControlOrientedParams, canonical_model_name
+from ..params import (MODEL_NAMES, ComplexParams, ControlOrientedParams, canonical_model_name,
+                      paper_params, params_class)
 from ..scenarios import PAPER_AMPLITUDE
 
 __all__ = ["SweepSpec", "GAIT_PARAMETERS", "MODELS", "sweepable_names"]
@@ -92,7 +93,7 @@ def _canonical(name: str, model: str) -> str:
 
 def _base_values(model: str, pattern: str) -> dict:
     """Defaults: the paper's gait (Figs. 5/6, no offset) and the model's preset."""
-    params = ComplexParams.paper() if model == "complex" else ControlOrientedParams.paper()
+    params = paper_params(model)
     base = {"alpha": PAPER_AMPLITUDE[model], "omega": math.radians(120.0),
             "beta": math.radians(40.0), "offset": 0.0, "n_links": 10, "kp": 200.0,
             "kd": 50.0}
@@ -139,7 +140,7 @@ def check_value(model: str, name: str, value, base: dict, options: dict) -> floa
         raise ValueError(f"{name} has no effect unless the complex model is built with "
                          "current=True")
     if name in _COEFFICIENTS[model] and not name.startswith("current"):
-        cls = ComplexParams if model == "complex" else ControlOrientedParams
+        cls = params_class(model)
         fixed = {k: base[k] for k in cls.SYMBOLS if not k.startswith("current")}
         fixed[name] = value
         with warnings.catch_warnings():
