@@ -49,7 +49,7 @@ import numpy as np
 
 from .._ipopt import IterateRecorder
 from ..gaits import N_GAIT_PARAMS, gait_parameter_vector, symbolic_reference
-from ..models import control_oriented_model
+from ..models import cached_model
 from ..models.base import Model
 from ..params import ControlOrientedParams
 from ..simulate import closed_loop_functions
@@ -754,7 +754,7 @@ def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
     if not free and amplitude_map == "fixed":
         raise ValueError("nothing to fit: every coefficient is fixed and amplitude_map='fixed'")
 
-    model = control_oriented_model(base)
+    model = cached_model("control-oriented", data.n_links)
     if amplitude_power and amplitude_map == "fixed":
         raise ValueError("amplitude_power needs a fitted amplitude map ('shared' or "
                          "'per-pattern')")

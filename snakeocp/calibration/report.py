@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from ..models import control_oriented_model
+from ..models import cached_model
 from ..params import ControlOrientedParams
 from ..simulate import simulate
 from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun
@@ -56,7 +56,7 @@ def simulate_run(run: GaitRun, coefficients: dict, amplitude_map, n_links: int,
                  exponent=None, rtol: float = 1e-8, atol: float = 1e-8):
     """The control-oriented model on ``run``'s gait and grid (IDAS)."""
     params = ControlOrientedParams.paper(n_links).replace(**coefficients)
-    model = control_oriented_model(params)
+    model = cached_model("control-oriented", n_links)
     a = joint_amplitude(run.spec.amplitude, run.spec.pattern, amplitude_map, exponent)
     return simulate(model, run.spec.gait(a), run.spec.controller,
                     timepts=run.t, params=params, rtol=rtol, atol=atol)
