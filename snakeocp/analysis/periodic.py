@@ -33,7 +33,7 @@ import numpy as np
 
 from ..gaits import N_GAIT_PARAMS, Gait, JointPD, gait_parameter_vector
 from ..models.base import Model
-from ..simulate import closed_loop_functions, simulate
+from ..simulate import _build_integrator, _integrator_args, closed_loop_functions, simulate
 
 __all__ = ["PeriodicOrbit", "ShootingError", "find_periodic_orbit", "reduced_names",
            "reduce_state", "lift_state", "period_map", "monodromy_finite_difference",
@@ -104,53 +104,31 @@ def _numeric(v) -> np.ndarray:
 
 def _period_functions(model: Model, kind: str, tol: float):
     """CasADi Functions of ``(y = [r; psi; p], P = [p; g], z0)``: the period map
-    and its Jacobian from forward sensitivities (cached on the model)."""
+    and its Jacobian from forward sensitivities (cached on the model).
+
+    One period is one segment of :func:`snakeocp.simulate.simulate`'s IDAS
+    closed loop, ``[t_start, duration] = [0, 2 pi / omega]``."""
     key = ("period_map", kind, tol)
     if key in model._cache:
         return model._cache[key]
-    n, nq = model.n_links, model.n_q
-    tau = ca.SX.sym("tau")
-    x = ca.SX.sym("x", model.n_x)
-    ng = N_GAIT_PARAMS + n - 1
-    P = ca.SX.sym("P", model.n_p + ng)
-    p, g = P[:model.n_p], P[model.n_p:]
-    T = 2 * ca.pi / g[1]
-    t = tau * T
-    S = ca.DM(model.joint_selector)
-    fns = closed_loop_functions(model, kind)
-    if kind == "acceleration":
-        z = ca.SX.sym("z", nq + n - 1)
-        vdot, u = z[:nq], z[nq:]
-        alg = ca.vertcat(model.residual(x, vdot, u, p), S @ vdot - fns["ubar"](t, x, g, p))
-    else:
-        z = ca.SX.sym("z", nq)
-        vdot = z
-        alg = model.residual(x, vdot, fns["u"](t, x, g, p), p)
-    dae = {"x": x, "z": z, "p": P, "t": tau,
-           "ode": T * ca.vertcat(model.kinematics(x, p), vdot), "alg": alg}
-    opts = {"abstol": tol, "reltol": tol, "max_num_steps": 200000,
-            "calc_ic": True, "suppress_algebraic": True}
-    F = ca.integrator(f"period_{model.name.replace('-', '_')}", "idas", dae, 0.0, 1.0, opts)
+    ng = N_GAIT_PARAMS + model.n_links - 1
+    F = _build_integrator(model, kind, "idas", (1.0,), tol, tol, 200000)
 
     n_r = model.n_x - 3
     y = ca.MX.sym("y", model.n_x)
     Pm = ca.MX.sym("P", model.n_p + ng)
-    z0 = ca.MX.sym("z0", z.shape[0])
+    z0 = ca.MX.sym("z0", F.size1_in("z0"))
     x0 = lift_state(model, y[:n_r], y[n_r], y[n_r + 1:n_r + 3])
-    xf = F(x0=x0, z0=z0, p=Pm)["xf"]
+    seg = ca.vertcat(0, 2 * ca.pi / Pm[model.n_p + 1])      # [t_start, T = 2 pi / omega]
+    xf = F(x0=x0, z0=z0, p=ca.vertcat(Pm, seg))["xf"]
     rT, psiT, posT = reduce_state(model, xf)
     yT = ca.vertcat(rT, psiT, posT)
     fmap = ca.Function("period_map", [y, Pm, z0], [yT], ["y", "P", "z0"], ["yT"])
     fjac = ca.Function("period_map_jac", [y, Pm, z0], [yT, ca.jacobian(yT, y)],
                        ["y", "P", "z0"], ["yT", "J"])
-    out = {"map": fmap, "jac": fjac, "vdot_u": fns["vdot_u"]}
+    out = {"map": fmap, "jac": fjac}
     model._cache[key] = out
     return out
-
-
-def _z0(model, fns, kind, x0, g, p):
-    vdot, u = (np.array(a).ravel() for a in fns["vdot_u"](0.0, x0, g, p))
-    return np.concatenate([vdot, u]) if kind == "acceleration" else vdot
 
 
 def period_map(model: Model, gait: Gait, controller: JointPD, y, params=None, *,
@@ -166,7 +144,8 @@ def period_map(model: Model, gait: Gait, controller: JointPD, y, params=None, *,
     y = np.asarray(y, dtype=float).ravel()
     n_r = model.n_x - 3
     x0 = _numeric(lift_state(model, y[:n_r], y[n_r], y[n_r + 1:]))
-    z0 = _z0(model, fn, controller.kind, x0, g, p)
+    z0 = _integrator_args(controller, "idas", closed_loop_functions(model, controller.kind),
+                          x0, g, p, 0.0, gait.period)["z0"]
     P = np.concatenate([p, g])
     if jacobian:
         yT, J = fn["jac"](y, P, z0)
