@@ -18,12 +18,12 @@ random parameters).
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 
 import numpy as np
 
+from .._json import to_jsonable
 from .evaluate import METRIC_UNITS, METRICS
 from .spec import SweepSpec
 
@@ -32,16 +32,32 @@ __all__ = ["SweepStore", "results_dataset", "read_sweep"]
 FORMAT_VERSION = 1
 
 
-def _clean(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, (np.floating,)):
-        return _clean(float(v))
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.bool_,)):
-        return bool(v)
-    return v
+def _parse(path, raw: bytes):
+    """``(header, records, tail)`` of a sweep file's bytes.
+
+    ``header`` is the decoded first line; ``records`` yields ``(line number,
+    record)`` for each non-blank complete line after it, one at a time (a damaged
+    line raises when it is reached); ``tail``, the piece after the last newline,
+    is a half-written line and is not parsed.
+    """
+    lines = raw.split(b"\n")
+    try:
+        header = json.loads(lines[0])
+    except json.JSONDecodeError:
+        raise ValueError(f"{path} is not a snakeocp sweep file") from None
+
+    def records():
+        for k, line in enumerate(lines[1:-1], start=2):
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                raise ValueError(f"{path}, line {k}: not a JSON record; the file is "
+                                 "damaged") from None
+            yield k, rec
+
+    return header, records(), lines[-1]
 
 
 class SweepStore:
@@ -69,15 +85,10 @@ class SweepStore:
 
     def _load(self) -> None:
         raw = self.path.read_bytes()
-        lines = raw.split(b"\n")
-        # everything after the last newline is a half-written line: drop it
-        complete, tail = lines[:-1], lines[-1]
-        if not complete:
+        if b"\n" not in raw:
             raise ValueError(f"{self.path} is not a snakeocp sweep file (no header line)")
-        try:
-            header = json.loads(complete[0])
-        except json.JSONDecodeError:
-            raise ValueError(f"{self.path} is not a snakeocp sweep file") from None
+        # everything after the last newline is a half-written line: dropped below
+        header, records, tail = _parse(self.path, raw)
         if not isinstance(header, dict) or "snakeocp_sweep" not in header:
             raise ValueError(f"{self.path} is not a snakeocp sweep file")
         if header["fingerprint"] != self.spec.fingerprint():
@@ -85,14 +96,7 @@ class SweepStore:
                 f"{self.path} holds a different sweep (fingerprint {header['fingerprint']}, "
                 f"this one {self.spec.fingerprint()}); give another output file to start "
                 "a new sweep, or the same settings to resume this one")
-        for k, line in enumerate(complete[1:], start=2):
-            if not line.strip():
-                continue
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                raise ValueError(f"{self.path}, line {k}: not a JSON record; the file is "
-                                 "damaged") from None
+        for k, rec in records:
             i = int(rec["index"])
             expected = self.spec.point(i)
             if rec["point"] != expected:
@@ -114,7 +118,7 @@ class SweepStore:
         """Record one evaluated point (from :func:`evaluate_point`)."""
         i = int(result["index"])
         rec = {"index": i, "point": self.spec.point(i)}
-        rec.update({k: _clean(v) for k, v in result.items() if k != "index"})
+        rec.update({k: to_jsonable(v) for k, v in result.items() if k != "index"})
         with self.path.open("a") as fh:
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
@@ -129,19 +133,12 @@ class SweepStore:
 def read_sweep(path):
     """``(spec, records)`` of a sweep file, tolerating a half-written last line."""
     path = Path(path)
-    with path.open() as fh:
-        first = fh.readline()
+    header, records, _ = _parse(path, path.read_bytes())
     try:
-        header = json.loads(first)
         spec = SweepSpec.from_dict(header["spec"])
-    except (json.JSONDecodeError, KeyError, TypeError):
+    except (KeyError, TypeError):
         raise ValueError(f"{path} is not a snakeocp sweep file") from None
-    records = {}
-    for line in path.read_bytes().split(b"\n")[1:-1]:   # the last piece may be half-written
-        if line.strip():
-            rec = json.loads(line)
-            records[int(rec["index"])] = rec
-    return spec, records
+    return spec, {int(rec["index"]): rec for _, rec in records}
 
 
 def results_dataset(spec: SweepSpec, records):
