@@ -22,13 +22,18 @@ _LABELS = {"mean_forward_velocity": "mean forward velocity", "mean_power": "mean
            "max_abs_actuator": "max |actuator|"}
 
 
-def check_heatmap_axes(spec, metric: str, x: str, y: str) -> None:
-    """Raise ValueError unless ``metric`` is a metric and ``x``, ``y`` are swept."""
+def _check_metric_and_axes(swept, metric: str, x: str, y: str) -> None:
     if metric not in METRICS:
         raise ValueError(f"unknown metric {metric!r}; metrics: {', '.join(METRICS)}")
     for name in (x, y):
-        if name not in spec.swept:
-            raise ValueError(f"{name!r} is not swept; swept: {', '.join(spec.swept)}")
+        if name not in swept:
+            raise ValueError(f"{name!r} is not swept; swept: {', '.join(swept)}")
+
+
+def check_heatmap_axes(spec, metric: str, x: str, y: str) -> None:
+    """Raise ValueError unless ``metric`` is a metric and ``x``, ``y`` are two
+    different swept parameters."""
+    _check_metric_and_axes(spec.swept, metric, x, y)
     if x == y:
         raise ValueError("the heat map needs two different parameters")
 
@@ -57,13 +62,8 @@ def heatmap(ds, metric: str, x: str, y: str, *, ax=None, bins: int = 12, cmap="v
 
     from ..plotting import apply_style
     apply_style()
-    if metric not in METRICS:
-        raise ValueError(f"unknown metric {metric!r}; metrics: {', '.join(METRICS)}")
     spec = json.loads(ds.attrs["spec"])
-    swept = list(spec["grid"]) + list(spec["random"])
-    for name in (x, y):
-        if name not in swept:
-            raise ValueError(f"{name!r} is not swept; swept: {', '.join(swept)}")
+    _check_metric_and_axes(list(spec["grid"]) + list(spec["random"]), metric, x, y)
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 4))
     values = ds[metric].astype(float).where(ds.status == "ok")
