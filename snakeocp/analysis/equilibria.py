@@ -33,7 +33,7 @@ from ..models.base import Model
 from .linearise import linearise, linearise_closed_loop
 
 __all__ = ["straight_state", "StraightAnalysis", "analyse_straight", "finite_horizon_gramian",
-           "shape_controllability", "mode_table", "pd_eigenvalues"]
+           "shape_controllability", "pd_eigenvalues"]
 
 
 def straight_state(model: Model, forward_velocity: float = 0.0) -> np.ndarray:
@@ -91,27 +91,13 @@ def shape_controllability(model: Model, A: np.ndarray, B: np.ndarray,
             "uncontrollable_directions": weak}
 
 
-def mode_table(model: Model, A: np.ndarray, top: int = 2, marginal_tol: float = 1e-9) -> list[dict]:
-    """Eigenvalues of ``A`` with the state names that dominate each eigenvector."""
-    w, V = np.linalg.eig(A)
-    order = np.argsort(-w.real)
-    rows = []
-    for k in order:
-        mag = np.abs(V[:, k])
-        idx = np.argsort(-mag)[:top]
-        rows.append({"real": float(w[k].real), "imag": float(w[k].imag),
-                     "marginal": bool(abs(w[k].real) < marginal_tol),
-                     "dominant_states": [model.state_names[i] for i in idx]})
-    return rows
-
-
 @dataclass
 class StraightAnalysis:
     """Eigenvalues at the straight configuration, open and closed loop.
 
     ``eigenvalues`` maps ``rest_open_loop``, ``rest_closed_loop``,
     ``moving_open_loop``, ``moving_closed_loop`` to complex arrays sorted by
-    decreasing real part; ``modes`` gives the same with dominant states.
+    decreasing real part.
     """
 
     model: str
@@ -119,7 +105,6 @@ class StraightAnalysis:
     kp: float
     kd: float
     eigenvalues: dict = field(default_factory=dict)
-    modes: dict = field(default_factory=dict)
     controllability: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -149,6 +134,5 @@ def analyse_straight(model: Model, params=None, *, forward_velocity: float = 0.1
         for kind, sys in (("open_loop", ol), ("closed_loop", cl)):
             w = np.linalg.eigvals(sys.A)
             res.eigenvalues[f"{label}_{kind}"] = w[np.argsort(-w.real)]
-            res.modes[f"{label}_{kind}"] = mode_table(model, sys.A)
         res.controllability[label] = shape_controllability(model, ol.A, ol.B, horizon)
     return res
