@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 from .._json import to_jsonable
 
-__all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "model_params", "Progress"]
+__all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "model_params",
+           "pick_rad_or_deg", "Progress"]
 
 
 def emit_json(obj) -> None:
@@ -32,6 +34,15 @@ def model_params(model: str, n_links: int, path=None):
         return load_params(path, model, n_links=n_links)
     from ..params import paper_params
     return paper_params(model, n_links)
+
+
+def pick_rad_or_deg(deg, rad, default, *,
+                    conflict: str = "give the value in radians or in degrees, not both"):
+    """The value given in degrees (converted) or in radians, else ``default``; both given
+    is a ValueError with the message ``conflict``."""
+    if deg is not None and rad is not None:
+        raise ValueError(conflict)
+    return math.radians(deg) if deg is not None else rad if rad is not None else default
 
 
 class Progress:

@@ -9,7 +9,7 @@ from ..models import make_model
 from ..reports import trajectory_summary
 from ..scenarios import SCENARIOS, paper_scenario, sample_times
 from ..simulate import simulate
-from ._common import Progress, add_json_flag, emit_json, info, model_params
+from ._common import Progress, add_json_flag, emit_json, info, model_params, pick_rad_or_deg
 
 
 def _offset_interval(text: str):
@@ -67,16 +67,10 @@ def resolve_run(args):
     else:
         gait, ctrl, tf, dt, window, turns = None, JointPD(), 60.0, 0.05, None, ()
     pattern = args.pattern or (gait.pattern if gait else "lateral")
-    if args.alpha is not None and args.alpha_deg is not None:
-        raise ValueError("give --alpha or --alpha-deg, not both")
-    if args.alpha_deg is not None:
-        alpha = math.radians(args.alpha_deg)
-    elif args.alpha is not None:
-        alpha = args.alpha
-    elif gait is not None:
-        alpha = gait.amplitude
-    else:
-        alpha = math.radians(30.0) if args.model == "complex" else 0.05
+    alpha = pick_rad_or_deg(args.alpha_deg, args.alpha,
+                            gait.amplitude if gait is not None else
+                            math.radians(30.0) if args.model == "complex" else 0.05,
+                            conflict="give --alpha or --alpha-deg, not both")
     omega = (math.radians(args.omega_deg) if args.omega_deg is not None else
              args.omega if args.omega is not None else
              gait.frequency if gait else math.radians(120.0))

@@ -9,7 +9,7 @@ import numpy as np
 from ..gaits import Gait, JointPD
 from ..models import make_model
 from ..scenarios import PAPER_AMPLITUDE
-from ._common import add_json_flag, emit_json, info, model_params
+from ._common import add_json_flag, emit_json, info, model_params, pick_rad_or_deg
 
 
 def register(sub) -> None:
@@ -52,12 +52,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _pick(deg, rad, default):
-    if deg is not None and rad is not None:
-        raise ValueError("give the value in radians or in degrees, not both")
-    return math.radians(deg) if deg is not None else rad if rad is not None else default
-
-
 def run(args) -> int:
     from ..analysis import ShootingError, analyse_straight, find_periodic_orbit
 
@@ -67,9 +61,9 @@ def run(args) -> int:
         raise ValueError(f"--max-iter must be >= 1, got {args.max_iter}")
     if args.warmup_periods < 0:
         raise ValueError(f"--warmup-periods must be >= 0, got {args.warmup_periods}")
-    alpha = _pick(args.alpha_deg, args.alpha, PAPER_AMPLITUDE[args.model])
-    omega = _pick(args.omega_deg, args.omega, math.radians(120.0))
-    beta = _pick(args.beta_deg, args.beta, math.radians(40.0))
+    alpha = pick_rad_or_deg(args.alpha_deg, args.alpha, PAPER_AMPLITUDE[args.model])
+    omega = pick_rad_or_deg(args.omega_deg, args.omega, math.radians(120.0))
+    beta = pick_rad_or_deg(args.beta_deg, args.beta, math.radians(40.0))
     gait = Gait(args.pattern, alpha, omega, beta, args.offset)
     ctrl = JointPD(args.kp, args.kd, "acceleration")
     params = model_params(args.model, args.links, args.params)
