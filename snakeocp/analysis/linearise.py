@@ -22,7 +22,7 @@ import casadi as ca
 import control
 import numpy as np
 
-from ..models.base import Model
+from ..models.base import OUTPUT_NAMES, Model
 
 __all__ = ["linearise", "linearise_closed_loop", "finite_difference_jacobian",
            "DEFAULT_OUTPUTS", "output_names"]
@@ -31,9 +31,8 @@ __all__ = ["linearise", "linearise_closed_loop", "finite_difference_jacobian",
 DEFAULT_OUTPUTS = ("cm_position", "cm_velocity", "heading", "forward_velocity",
                    "joint_coordinates")
 
-_OUTPUT_INDEX = {name: k for k, name in enumerate(
-    ("cm_position", "cm_velocity", "heading", "forward_velocity", "link_x", "link_y",
-     "link_angles", "joint_coordinates", "joint_velocities", "power"))}
+#: position of each output of ``model.outputs`` by name
+_OUTPUT_INDEX = {name: k for k, name in enumerate(OUTPUT_NAMES)}
 
 
 def output_names(model: Model, outputs=DEFAULT_OUTPUTS) -> list[str]:

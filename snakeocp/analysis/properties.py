@@ -24,6 +24,7 @@ from ..models.base import Model
 from ..models.complex import link_fluid_forces
 from ..simulate import closed_loop_functions, simulate
 from ..trajectory import Trajectory
+from .linearise import _OUTPUT_INDEX
 
 __all__ = ["Check", "force_maps", "propulsion_decomposition", "link_kinematics",
            "check_property_1", "check_property_2", "check_property_3", "check_property_4",
@@ -124,11 +125,12 @@ def _link_function(model: Model):
     p = ca.SX.sym("p", model.n_p)
     u0 = ca.DM.zeros(model.n_u)
     outs = model.outputs(x, u0, p)
-    X, Y = outs[4], outs[5]
+    X, Y = outs[_OUTPUT_INDEX["link_x"]], outs[_OUTPUT_INDEX["link_y"]]
     xdot = ca.vertcat(model.kinematics(x, p), vdot)
     Xd, Yd = ca.jtimes(X, x, xdot), ca.jtimes(Y, x, xdot)
     Xdd, Ydd = ca.jtimes(Xd, x, xdot), ca.jtimes(Yd, x, xdot)
-    fn = ca.Function("link_kinematics", [x, vdot, p], [X, Y, Xd, Yd, Xdd, Ydd, outs[6]],
+    theta = outs[_OUTPUT_INDEX["link_angles"]]
+    fn = ca.Function("link_kinematics", [x, vdot, p], [X, Y, Xd, Yd, Xdd, Ydd, theta],
                      ["x", "vdot", "p"], ["X", "Y", "Xd", "Yd", "Xdd", "Ydd", "theta"])
     model._cache[key] = fn
     return fn
