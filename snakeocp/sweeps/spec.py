@@ -394,6 +394,3 @@ class SweepSpec:
         if name in self.random:
             return list(self._draws[name])
         raise ValueError(f"{name!r} is not swept; swept: {self.swept}")
-
-    def resolved_base(self) -> dict:
-        return dict(self._resolved_base)

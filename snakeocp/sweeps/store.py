@@ -107,10 +107,6 @@ class SweepStore:
             with self.path.open("r+b") as fh:
                 fh.truncate(len(raw) - len(tail))
 
-    @property
-    def done(self) -> set[int]:
-        return set(self.records)
-
     def pending(self) -> list[int]:
         return [i for i in range(self.spec.n_points) if i not in self.records]
 
