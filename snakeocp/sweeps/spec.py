@@ -91,7 +91,7 @@ def _canonical(name: str, model: str) -> str:
     return name
 
 
-def _base_values(model: str, pattern: str) -> dict:
+def _base_values(model: str) -> dict:
     """Defaults: the paper's gait (Figs. 5/6, no offset) and the model's preset."""
     params = paper_params(model)
     base = {"alpha": PAPER_AMPLITUDE[model], "omega": math.radians(120.0),
@@ -240,7 +240,7 @@ class SweepSpec:
             raise ValueError("periods * samples_per_period must be a whole number of samples")
 
         # values
-        base = _base_values(model, self.pattern)
+        base = _base_values(model)
         given_base = {}
         for k, v in self.base.items():
             given_base[_canonical(k, model)] = v
