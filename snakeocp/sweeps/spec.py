@@ -120,14 +120,13 @@ def check_value(model: str, name: str, value, base: dict, options: dict) -> floa
     if name == "omega":
         if value <= 0:
             raise ValueError(f"omega must be > 0 rad/s, got {value}")
-    elif name == "alpha":
-        upper = math.pi / 2 if model == "complex" else base.get("link_length", 0.14)
-        if not 0 <= value <= upper:
+    elif name in ("alpha", "offset"):
+        # a joint angle (complex) or a joint length, at most a link (control-oriented)
+        upper = math.pi / 2 if model == "complex" else base["link_length"]
+        if name == "alpha" and not 0 <= value <= upper:
             raise ValueError(f"alpha must be in [0, {upper:g}] {unit} for the {model} "
                              f"model, got {value}")
-    elif name == "offset":
-        upper = math.pi / 2 if model == "complex" else base.get("link_length", 0.14)
-        if abs(value) > upper:
+        if name == "offset" and abs(value) > upper:
             raise ValueError(f"offset must be in [-{upper:g}, {upper:g}] {unit} for the "
                              f"{model} model, got {value}")
     elif name in ("kp", "kd"):
