@@ -139,13 +139,9 @@ def _closed_loop_jacobian_function(model: Model, balance: bool):
     kkt = ca.blockcat([[M, -Bm], [S, ca.DM.zeros(n_u, n_u)]])
     sol = ca.solve(kkt, ca.vertcat(b + f0, ubar))
     xdot = ca.vertcat(model.kinematics(x, p), sol[:n_q])
-    A = ca.jacobian(xdot, x)
-    B = ca.jacobian(xdot, ref)
-    if balance:
-        A = ca.substitute(A, f0, -b)      # operating point with u = 0 and S q = ref
-    else:
-        A = ca.substitute(A, f0, ca.DM.zeros(n_q))
-    B = ca.substitute(B, f0, -b if balance else ca.DM.zeros(n_q))
+    # balance: the operating point with u = 0 and S q = ref is an equilibrium
+    A, B = ca.substitute([ca.jacobian(xdot, x), ca.jacobian(xdot, ref)], [f0],
+                         [-b if balance else ca.DM.zeros(n_q)])
     fn = ca.Function("closed_loop_linearisation", [x, ref, gains, p], [A, B],
                      ["x", "phi_ref", "gains", "p"], ["A", "B"])
     model._cache[key] = fn
