@@ -178,8 +178,9 @@ def _run_serial(spec, todo, record) -> None:
 def _warm_worker() -> None:
     """Process initializer: leave Ctrl-C to the parent (it stops the sweep and keeps
     what finished; a worker interrupted inside the integrator would instead report
-    a failed point), exit when the parent dies, and import the model code before
-    the first point."""
+    a failed point) and exit when the parent dies. Unpickling this initializer in
+    the spawned worker imports this module, and with it the evaluator and the model
+    code, before the first point."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent = os.getppid()
 
@@ -190,7 +191,6 @@ def _warm_worker() -> None:
         os._exit(1)
 
     threading.Thread(target=exit_with_parent, daemon=True).start()
-    from . import evaluate  # noqa: F401
 
 
 def _run_processes(spec, todo, record, n_workers) -> None:
