@@ -133,9 +133,9 @@ def run_sweep(spec: SweepSpec, path, *, workers: int | None = None,
         executor, n_workers = "dask", _run_dask(spec, todo, record, scheduler,
                                                 connect_timeout)
     else:
-        n_workers = int(workers) if workers else (os.cpu_count() or 1)
-        n_workers = max(1, min(n_workers, len(todo))) if todo else n_workers
-        if n_workers == 1 or len(todo) <= 1:
+        # no more workers than points; one (or no) point runs in this process
+        n_workers = min(int(workers) if workers else (os.cpu_count() or 1), len(todo))
+        if n_workers <= 1:
             executor, n_workers = "serial", 1
             _run_serial(spec, todo, record)
         else:
