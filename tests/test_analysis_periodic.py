@@ -60,7 +60,7 @@ def multiplier_mismatch(model, orbit, J_fd):
     eig() would be perturbed by sqrt(error) and say nothing about the dynamics."""
     w1 = np.array([complex(f["real"], f["imag"]) for f in orbit.floquet])
     w2 = np.array([complex(f["real"], f["imag"])
-                   for f in floquet_multipliers(model, J_fd, orbit.controller, orbit.period)])
+                   for f in floquet_multipliers(model, J_fd)])
     cost = np.abs(w1[:, None] - w2[None, :])
     i, j = linear_sum_assignment(cost)
     return cost[i, j].max()

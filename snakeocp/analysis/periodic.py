@@ -185,8 +185,7 @@ def _labels_basis(model: Model):
     return np.eye(n_r), 2 * m, {2 * m: "yaw", 2 * m + 1: "surge", 2 * m + 2: "sway"}
 
 
-def floquet_multipliers(model: Model, monodromy: np.ndarray, controller: JointPD,
-                        period: float) -> list[dict]:
+def floquet_multipliers(model: Model, monodromy: np.ndarray) -> list[dict]:
     """Multipliers of the monodromy matrix in ``(r, psi, p)`` coordinates, labelled.
 
     The last three coordinates are cyclic (heading, p_x, p_y); the matrix is block
@@ -392,7 +391,7 @@ def find_periodic_orbit(model: Model, gait: Gait, controller: JointPD | None = N
                             f"{hist[-1] if hist else float('nan'):.3e}", hist, r) from err
 
     x0 = _numeric(lift_state(model, r))
-    floq = floquet_multipliers(model, J, controller, T)
+    floq = floquet_multipliers(model, J)
     traj = simulate(model, gait, controller, timepts=np.linspace(0.0, T, samples + 1),
                     x0=x0, params=p, rtol=integrator_tol, atol=integrator_tol)
     mean_u = float(np.mean(traj.forward_velocity[:-1]))
