@@ -177,15 +177,16 @@ def build_spec(args):
 
 def run(args) -> int:
     from ..sweeps import run_sweep
+    from ..sweeps.plots import check_heatmap_axes
 
     spec = build_spec(args)
-    heatmaps = [_plot_target(h, "--heatmap") for h in args.heatmap or []]
-    for target, _ in heatmaps:
+    heatmaps = []           # (metric, x, y, file), checked before the sweep runs
+    for target, path in [_plot_target(h, "--heatmap") for h in args.heatmap or []]:
         parts = target.split(":")
         if len(parts) != 3:
             raise ValueError(f"--heatmap must be METRIC:X:Y=FILE, got {target!r}")
-        from ..sweeps.plots import check_heatmap_axes
         check_heatmap_axes(spec, *parts)
+        heatmaps.append((*parts, path))
     info(f"sweep of the {spec.model} model: {spec.n_points} points over "
          f"{', '.join(spec.swept)}; results in {args.out}")
     progress = Progress("sweep", enabled=not args.no_progress)
@@ -226,8 +227,7 @@ def run(args) -> int:
         import matplotlib
         matplotlib.use("Agg")
         from ..sweeps import plots
-        for target, path in heatmaps:
-            metric, x, y = target.split(":")
+        for metric, x, y, path in heatmaps:
             fig = plots.heatmap(ds, metric, x, y).figure
             fig.savefig(path, dpi=120, bbox_inches="tight")
             info(f"wrote {path}")
