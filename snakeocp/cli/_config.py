@@ -309,7 +309,7 @@ def parse_command(parser: argparse.ArgumentParser, command: str, argv: list[str]
         settings[name] = _tomlable(raw)
     ns.command = command
     return ns, {"settings": settings, "config": known.config,
-                "before": snapshot_outputs(ns, parser)}
+                "before": snapshot_outputs(ns, actions)}
 
 
 def _raw_from_cli(a, val, strings):
@@ -402,9 +402,10 @@ def _stamp(p: Path):
     return (st.st_mtime_ns, st.st_size)
 
 
-def snapshot_outputs(ns, parser) -> dict:
-    """Modification stamps of every path the options name, taken before the run."""
-    return {p: _stamp(p) for p in _candidate_paths(ns, _settable_actions(parser))}
+def snapshot_outputs(ns, actions: dict) -> dict:
+    """Modification stamps of every path the options (``_settable_actions``) name,
+    taken before the run."""
+    return {p: _stamp(p) for p in _candidate_paths(ns, actions)}
 
 
 def _targets(ns, before: dict) -> list[Path]:
