@@ -294,14 +294,22 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
     return traj
 
 
+def _gait_parameter_matrix(gait: Gait, controller: JointPD, n_links: int,
+                           t: np.ndarray) -> np.ndarray:
+    """The gait parameter vector at each of the times ``t``, one column per time
+    (only the phi_0 row varies, with the offset schedule)."""
+    G = np.tile(gait_parameter_vector(gait, controller, n_links, 0.0)[:, None], (1, t.size))
+    G[3] = gait.offset(t)                       # the phi_0 row, sample by sample
+    return G
+
+
 def _make_trajectory(model, gait, controller, t, x, p, stats, status, extra) -> Trajectory:
     fns = closed_loop_functions(model, controller.kind)
     k = t.size
     key = ("u_batch", controller.kind)
     if key not in model._cache:
         model._cache[key] = batch_function(fns["u"])
-    G = np.tile(gait_parameter_vector(gait, controller, model.n_links, 0.0)[:, None], (1, k))
-    G[3] = gait.offset(t)                       # the phi_0 row, sample by sample
+    G = _gait_parameter_matrix(gait, controller, model.n_links, t)
     u = model._cache[key](t[None, :], x.T, G, p, k=k)[0].T
     out = model.evaluate_outputs(x, u, p)
     settings = {"model": model.name, "options": model.options, "gait": gait.to_dict(),

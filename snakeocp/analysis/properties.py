@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..gaits import Gait, JointPD, gait_parameter_vector
+from ..gaits import Gait, JointPD
 from ..models.base import Model
 from ..models.complex import link_fluid_forces
-from ..simulate import closed_loop_functions, simulate
+from ..simulate import _gait_parameter_matrix, closed_loop_functions, simulate
 from ..trajectory import Trajectory
 from .linearise import _OUTPUT_INDEX
 
@@ -156,8 +156,7 @@ def link_kinematics(model: Model, traj: Trajectory, window, controller: JointPD 
     t, x, p = traj.t[m], traj.x[m], traj.params
     k = t.size
     vdu = closed_loop_functions(model, controller.kind)["vdot_u"].map(k)
-    G = np.stack([gait_parameter_vector(gait, controller, model.n_links, o)
-                  for o in gait.offset(t)], axis=1)
+    G = _gait_parameter_matrix(gait, controller, model.n_links, t)
     vdot = np.array(vdu(t[None, :], x.T, G, np.tile(p[:, None], (1, k)))[0])
     res = _link_function(model).map(k)(x.T, vdot, np.tile(p[:, None], (1, k)))
     X, Y, Xd, Yd, Xdd, Ydd, th = (np.array(a).T for a in res)
