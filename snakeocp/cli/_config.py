@@ -105,7 +105,7 @@ def _n_values(a: argparse.Action):
     return a.nargs
 
 
-def _expected(a: argparse.Action, key: str) -> str:
+def _expected(a: argparse.Action) -> str:
     kind, n, one = _kind(a), _n_values(a), _type_words(a)
     if kind == "flag":
         return "true or false"
@@ -169,7 +169,7 @@ def _convert_occurrence(a, key, value):
     if n is None:
         return _convert_scalar(a, key, value)
     if not isinstance(value, list):
-        raise ConfigError(f"key '{key}' must be {_expected(a, key)}, got {value!r}")
+        raise ConfigError(f"key '{key}' must be {_expected(a)}, got {value!r}")
     if isinstance(n, int) and len(value) != n:
         raise ConfigError(f"key '{key}' must be a list of {n} values, got {len(value)}: "
                           f"{value!r}")
@@ -197,7 +197,7 @@ def convert_value(a: argparse.Action, key: str, value):
         if _n_values(a) is None:
             return [_convert_scalar(a, f"{key}[{i}]", v) for i, v in enumerate(items)]
         if not isinstance(value, list) or not all(isinstance(v, list) for v in value):
-            raise ConfigError(f"key '{key}' must be {_expected(a, key)}, got {value!r}")
+            raise ConfigError(f"key '{key}' must be {_expected(a)}, got {value!r}")
         return [_convert_occurrence(a, f"{key}[{i}]", v) for i, v in enumerate(items)]
     return _convert_occurrence(a, key, value)
 
@@ -234,7 +234,7 @@ def load_config(path, parser, command: str) -> tuple[dict, dict]:
                               f"(valid keys: {', '.join(names)})")
         if isinstance(value, dict):
             raise ConfigError(f"key '{key}' in {path} is a table; scenario files are flat "
-                              f"key = value pairs (expected {_expected(actions[name], key)})")
+                              f"key = value pairs (expected {_expected(actions[name])})")
         a = actions[name]
         if a.dest in values:
             raise ConfigError(f"key '{key}' in {path} sets the same option as another key")
