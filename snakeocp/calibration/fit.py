@@ -518,8 +518,7 @@ class CalibrationProblem:
 
     def trajectories(self, zval, wval) -> list[dict]:
         """Per run: t, fitted outputs y (3, K) and reference outputs (3, K)."""
-        _, kmap = self.decode(zval)
-        coeffs, _ = self.decode(zval)
+        coeffs, kmap = self.decode(zval)
         p = self.base.replace(**coeffs).vector()
         yfun = _output_function(self.model)
         ns = _step_function(self.model, self.substeps).size1_in(0)
@@ -790,7 +789,8 @@ def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
     bound = math.log(bound_factor)
     lbx = np.concatenate([np.full(nz, -bound), np.full(nw, -np.inf)])
     ubx = np.concatenate([np.full(nz, bound), np.full(nw, np.inf)])
-    start_cost = float(ca.Function("c", [xvar], [b["cost"]])(np.concatenate([z0, w0])))
+    cost_fn = ca.Function("c", [xvar], [b["cost"]])
+    start_cost = float(cost_fn(np.concatenate([z0, w0])))
     try:
         sol = solver(x0=np.concatenate([z0, w0]), lbx=lbx, ubx=ubx, lbg=0, ubg=0)
         xs = np.array(sol["x"]).ravel()
@@ -818,7 +818,7 @@ def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
         kept = "last iterate (no iterate satisfied the model equations to 1e-6)"
     zs, ws = xs[:nz], xs[nz:]
     coeffs, kmap = problem.decode(zs)
-    cost = float(ca.Function("c", [xvar], [b["cost"]])(xs))
+    cost = float(cost_fn(xs))
     settings = {"free": list(problem.theta_names), "fixed": {n: values[n] for n in COEFFICIENTS
                                                               if n not in free},
                 "amplitude_map_mode": amplitude_map, "gaits": [r.spec.name for r in runs],
