@@ -160,10 +160,10 @@ def joint_motion(gait, controller, times, n_links: int, segment_time=None):
     Aerr = np.array([[0.0, 1.0], [-kp, -kd]])
     lam, V = np.linalg.eig(Aerr)
     use_eig = np.linalg.cond(V) < 1e6
+    Vi = np.linalg.inv(V) if use_eig else None
 
     def propagate(tau, E0):          # tau (n,), E0 (2, N-1) -> (n, 2, N-1)
         if use_eig:
-            Vi = np.linalg.inv(V)
             Phi = np.einsum("ij,nj,jk->nik", V, np.exp(np.outer(tau, lam)), Vi).real
         else:
             from scipy.linalg import expm
@@ -187,12 +187,7 @@ def joint_motion(gait, controller, times, n_links: int, segment_time=None):
         E = propagate(np.array([tb - ta]), E)[0]
         prev_offset = off
     # phi = phi^* - e with the reference of each time's own segment
-    offs = gait.offset(flat_s)
-    ref = [np.zeros((flat_t.size, n_links - 1)) for _ in range(3)]
-    for i, (tt, o) in enumerate(zip(flat_t, offs)):
-        r = gait.reference(tt, n_links, offset=o)
-        for c in range(3):
-            ref[c][i] = r[c][0]
+    ref = gait.reference(flat_t, n_links, offset=gait.offset(flat_s)[:, None])
     e, ed = flat_e[:, 0, :], flat_e[:, 1, :]
     edd = -kd * ed - kp * e
     shape = times.shape + (n_links - 1,)
