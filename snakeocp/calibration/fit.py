@@ -102,6 +102,18 @@ def _split_indices(model: Model):
     return joint, rest
 
 
+def _full_state(model: Model, phi, phid, s):
+    """``x = [q; v]`` from the joint coordinates and velocities ``phi``, ``phid``
+    and the non-joint states ``s = [q_r; v_r]``."""
+    J, R = _split_indices(model)
+    q, v = [None] * model.n_q, [None] * model.n_q
+    for a, i in enumerate(J):
+        q[i], v[i] = phi[a], phid[a]
+    for a, i in enumerate(R):
+        q[i], v[i] = s[a], s[len(R) + a]
+    return ca.vertcat(*q, *v)
+
+
 def body_vector_field(model: Model) -> ca.Function:
     """``sdot = f(s, j, p)``: the closed loop's non-joint states ``s = [q_r; v_r]``
     (for eq. (40): theta, p_x, p_y, v_theta, v_t, v_n) driven by the joint motion
@@ -117,7 +129,7 @@ def body_vector_field(model: Model) -> ca.Function:
     if key in model._cache:
         return model._cache[key]
     J, R = _split_indices(model)
-    nq, nu = model.n_q, model.n_u
+    nu = model.n_u
     xs, ps = ca.SX.sym("x", model.n_x), ca.SX.sym("p", model.n_p)
     if ca.jacobian(model.input_matrix(xs, ps), ca.vertcat(xs, ps)).nnz() != 0:
         raise ValueError(f"the {model.name} model's input matrix depends on the state; "
@@ -128,12 +140,7 @@ def body_vector_field(model: Model) -> ca.Function:
     s = ca.SX.sym("s", 2 * len(R))
     j = ca.SX.sym("j", 3 * nu)
     phi, phid, phidd = j[:nu], j[nu:2 * nu], j[2 * nu:]
-    q, v = [None] * nq, [None] * nq
-    for a, i in enumerate(J):
-        q[i], v[i] = phi[a], phid[a]
-    for a, i in enumerate(R):
-        q[i], v[i] = s[a], s[len(R) + a]
-    x = ca.vertcat(*q, *v)
+    x = _full_state(model, phi, phid, s)
     M, b = model.mass_matrix(x, ps), model.bias(x, ps)
     MR = ca.horzcat(*[M[:, i] for i in R])
     MJ = ca.horzcat(*[M[:, i] for i in J])
@@ -226,18 +233,14 @@ def _step_function(model: Model, substeps: int) -> ca.Function:
 
 def _output_function(model: Model) -> ca.Function:
     """``y(s, j, k, p) = [pdot_x, pdot_y, theta]`` from body states and unit joint motion."""
-    J, R = _split_indices(model)
-    nq, nu = model.n_q, model.n_u
+    _, R = _split_indices(model)
+    nu = model.n_u
     s = ca.SX.sym("s", 2 * len(R))
     j = ca.SX.sym("j", 3 * nu)
     k = ca.SX.sym("k")
     p = ca.SX.sym("p", model.n_p)
-    q, v = [None] * nq, [None] * nq
-    for a, i in enumerate(J):
-        q[i], v[i] = k * j[a], k * j[nu + a]
-    for a, i in enumerate(R):
-        q[i], v[i] = s[a], s[len(R) + a]
-    out = model.outputs(ca.vertcat(*q, *v), ca.DM.zeros(nu), p)
+    x = _full_state(model, k * j[:nu], k * j[nu:2 * nu], s)
+    out = model.outputs(x, ca.DM.zeros(nu), p)
     return ca.Function("fit_outputs", [s, j, k, p], [ca.vertcat(out[1], out[2])],
                        ["s", "j", "k", "p"], ["y"])
 
