@@ -30,11 +30,21 @@ from ..params import ComplexParams, ControlOrientedParams
 from ..simulate import simulate
 
 __all__ = ["GaitSpec", "GaitRun", "CalibrationData", "gait_set", "GAIT_SETS",
-           "generate_data", "PAPER_AMPLITUDE_MAP"]
+           "generate_data", "PAPER_AMPLITUDE_MAP", "per_pattern"]
 
 #: the amplitude map implied by the paper's Figs. 5/6: 0.043 m for 13.9 deg [m/rad]
 PAPER_AMPLITUDE_MAP = 0.043 / math.radians(13.9)
 ROLES = ("train", "test")
+
+
+def per_pattern(value, pattern: str, default=None) -> float:
+    """The value of an amplitude map (or exponent) for ``pattern``: ``value`` is one
+    number for every pattern or a dict ``{pattern: number}``; None means ``default``."""
+    if value is None:
+        value = default
+    if isinstance(value, dict):
+        return float(value[pattern])
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -368,7 +378,7 @@ def generate_data(specs, *, n_links: int = 10, samples_per_period: int = 16,
         if source == "complex":
             gait = spec.gait()
         else:
-            k = amplitude_map[spec.pattern] if isinstance(amplitude_map, dict) else amplitude_map
+            k = per_pattern(amplitude_map, spec.pattern)
             gait = spec.gait(k * spec.amplitude)
         tr = simulate(model, gait, spec.controller, timepts=spec.timepts(samples_per_period),
                       params=params, rtol=rtol, atol=atol)

@@ -53,7 +53,7 @@ from ..models import cached_model
 from ..models.base import Model
 from ..params import ControlOrientedParams
 from ..simulate import closed_loop_functions
-from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun
+from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun, per_pattern
 
 #: the amplitude at which the amplitude map k is quoted: 13.9 deg, the paper's Figs. 5/6
 ALPHA_REF = math.radians(13.9)
@@ -536,10 +536,8 @@ class CalibrationProblem:
     def fixed_copy(self, coefficients: dict, amplitude_map,
                    exponents: dict | None = None) -> "CalibrationProblem":
         """The same runs with every coefficient and the map fixed to the given values."""
-        if not isinstance(amplitude_map, dict):
-            amplitude_map = {pat: float(amplitude_map) for pat in self._patterns()}
         return CalibrationProblem(self.model, self.runs, (), {**self.values, **coefficients},
-                                  "fixed", {pat: float(amplitude_map[pat])
+                                  "fixed", {pat: per_pattern(amplitude_map, pat)
                                             for pat in self._patterns()},
                                   self.weights, self.filter, self.substeps,
                                   self.samples_per_period, self.base, False,
@@ -740,11 +738,8 @@ def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
         values.update(_check_values(dict(fixed), "fixed value"))
         free = tuple(n for n in free if n not in fixed)
     patterns = sorted({r.spec.pattern for r in runs})
-    ks = PAPER_AMPLITUDE_MAP if amplitude_map_start is None else amplitude_map_start
-    if isinstance(ks, dict):
-        kstart = {pat: float(ks[pat]) for pat in patterns}
-    else:
-        kstart = {pat: float(ks) for pat in patterns}
+    kstart = {pat: per_pattern(amplitude_map_start, pat, PAPER_AMPLITUDE_MAP)
+              for pat in patterns}
     for pat, k in kstart.items():
         if not (math.isfinite(k) and k > 0):
             raise ValueError(f"amplitude_map_start for {pat} must be > 0 m/rad, got {k!r}")

@@ -25,7 +25,7 @@ import numpy as np
 from ..models import cached_model
 from ..params import ControlOrientedParams
 from ..simulate import simulate
-from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun
+from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun, per_pattern
 from .fit import ALPHA_REF, COEFFICIENTS, CalibrationResult, period_filter_matrix
 
 __all__ = ["run_errors", "error_summary", "identifiability", "calibration_report", "evaluate",
@@ -36,19 +36,11 @@ __all__ = ["run_errors", "error_summary", "identifiability", "calibration_report
 CORRELATION_THRESHOLD = 0.9
 
 
-def _per_pattern(value, pattern, default):
-    if value is None:
-        return default
-    if isinstance(value, dict):
-        return float(value[pattern])
-    return float(value)
-
-
 def joint_amplitude(alpha: float, pattern: str, amplitude_map, exponent=None) -> float:
     """Control-oriented joint amplitude [m] for the complex model's alpha [rad]:
     ``k alpha_ref (alpha/alpha_ref)^gamma`` (gamma = 1 unless given)."""
-    k = _per_pattern(amplitude_map, pattern, PAPER_AMPLITUDE_MAP)
-    g = _per_pattern(exponent, pattern, 1.0)
+    k = per_pattern(amplitude_map, pattern, PAPER_AMPLITUDE_MAP)
+    g = per_pattern(exponent, pattern, 1.0)
     return k * ALPHA_REF * (alpha / ALPHA_REF) ** g
 
 
