@@ -59,10 +59,9 @@ def run_errors(run: GaitRun, traj, samples_per_period: int) -> dict:
     spec = run.spec
     T = spec.period
     a, b = spec.velocity_window
-    mask = (run.t >= a * T - 1e-9) & (run.t <= b * T + 1e-9)
-    tt = run.t[mask]
-    v_ref = float(np.trapezoid(run.forward_velocity[mask], tt) / (tt[-1] - tt[0]))
-    v_co = float(np.trapezoid(traj.forward_velocity[mask], tt) / (tt[-1] - tt[0]))
+    window = (a * T, b * T)            # traj is on the run's grid
+    v_ref = traj.time_average(run.forward_velocity, window)
+    v_co = traj.time_average(traj.forward_velocity, window)
     A = period_filter_matrix(run.t.size, samples_per_period)
     dh = traj.heading - run.heading
     d = np.linalg.norm(traj.cm_position - run.cm_position, axis=1)
