@@ -27,13 +27,15 @@ import numpy as np
 from ..gaits import Gait, JointPD, OffsetSchedule, PATTERNS
 from ..models import make_model
 from ..params import ComplexParams, ControlOrientedParams
+from ..scenarios import PAPER_AMPLITUDE
 from ..simulate import simulate
 
 __all__ = ["GaitSpec", "GaitRun", "CalibrationData", "gait_set", "GAIT_SETS",
            "generate_data", "PAPER_AMPLITUDE_MAP", "per_pattern"]
 
 #: the amplitude map implied by the paper's Figs. 5/6: 0.043 m for 13.9 deg [m/rad]
-PAPER_AMPLITUDE_MAP = 0.043 / math.radians(13.9)
+#: (the same ratio as ``snakeocp.ocp.evaluate.AMPLITUDE_EQUIVALENCE``)
+PAPER_AMPLITUDE_MAP = PAPER_AMPLITUDE["control-oriented"] / PAPER_AMPLITUDE["complex"]
 ROLES = ("train", "test")
 
 
