@@ -23,8 +23,8 @@ matplotlib.use("Agg")
 
 from snakeocp.calibration import CalibrationData, fit, gait_set, generate_data  # noqa: E402
 from snakeocp.calibration.data import PAPER_AMPLITUDE_MAP  # noqa: E402
-from snakeocp.calibration.report import (amplitude_map_from_file, evaluate,  # noqa: E402
-                                         simulate_run)
+from snakeocp.calibration.report import (amplitude_map_from_file, simulate_run,  # noqa: E402
+                                         trajectory_errors)
 from snakeocp.coefficients import load_params  # noqa: E402
 from snakeocp.models import complex_model  # noqa: E402
 from snakeocp.params import ComplexParams, ControlOrientedParams  # noqa: E402
@@ -59,10 +59,13 @@ def main(argv=None) -> int:
     cx = complex_model(ComplexParams.paper(n))
     summary = {"fitted": fitted, "amplitude_map": kmap, "amplitude_exponent": gmap,
                "held_out": {}}
+    held_out = {"paper": [], "fitted": []}       # control-oriented runs, kept for the errors
     for run in data.test:
         tr_cx = simulate(cx, run.spec.gait(), run.spec.controller, timepts=run.t)
         tr_paper = simulate_run(run, paper, PAPER_AMPLITUDE_MAP, n)
         tr_fit = simulate_run(run, fitted, kmap, n, gmap)
+        held_out["paper"].append(tr_paper)
+        held_out["fitted"].append(tr_fit)
         fig = plot_comparison([tr_cx, tr_paper, tr_fit],
                               title=f"held-out gait {run.spec.name}",
                               labels=["complex model", "control-oriented, paper coefficients",
@@ -76,9 +79,8 @@ def main(argv=None) -> int:
         path = out / f"calibration_{run.spec.name}.png"
         fig.savefig(path, dpi=120)
         print(f"wrote {path}")
-    for label, (c, k, g) in {"paper": (paper, PAPER_AMPLITUDE_MAP, None),
-                             "fitted": (fitted, kmap, gmap)}.items():
-        summary["held_out"][label] = evaluate(data, data.test, c, k, g)
+    for label, trajectories in held_out.items():
+        summary["held_out"][label] = trajectory_errors(data, data.test, trajectories)
     (out / "calibration_summary.json").write_text(json.dumps(summary, indent=1, default=float))
     print(f"wrote {out / 'calibration_summary.json'}")
     return 0

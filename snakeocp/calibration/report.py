@@ -29,6 +29,7 @@ from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun, per_pattern
 from .fit import ALPHA_REF, COEFFICIENTS, CalibrationResult, period_filter_matrix
 
 __all__ = ["run_errors", "error_summary", "identifiability", "calibration_report", "evaluate",
+           "trajectory_errors",
            "joint_amplitude", "amplitude_map_from_file", "amplitude_scaling",
            "simulate_run", "CORRELATION_THRESHOLD"]
 
@@ -95,13 +96,22 @@ def error_summary(errors: list[dict]) -> dict:
                                                     for e in errors))}
 
 
+def trajectory_errors(data: CalibrationData, runs, trajectories) -> dict:
+    """Errors of ``trajectories`` (one per run, on its grid) against ``runs``:
+    ``{"gaits": [run_errors ...], "summary": error_summary}``."""
+    errs = [run_errors(run, traj, data.samples_per_period)
+            for run, traj in zip(runs, trajectories, strict=True)]
+    return {"gaits": errs, "summary": error_summary(errs)}
+
+
 def evaluate(data: CalibrationData, runs, coefficients: dict, amplitude_map,
              exponent=None) -> dict:
-    errs = []
-    for run in runs:
-        traj = simulate_run(run, coefficients, amplitude_map, data.n_links, exponent)
-        errs.append(run_errors(run, traj, data.samples_per_period))
-    return {"gaits": errs, "summary": error_summary(errs)}
+    """The control-oriented model with the given coefficients on every run
+    (:func:`simulate_run`) and its errors (:func:`trajectory_errors`)."""
+    runs = list(runs)
+    return trajectory_errors(data, runs, [simulate_run(run, coefficients, amplitude_map,
+                                                       data.n_links, exponent)
+                                          for run in runs])
 
 
 def identifiability(result: CalibrationResult, threshold: float = CORRELATION_THRESHOLD) -> dict:
