@@ -48,11 +48,9 @@ import casadi as ca
 import numpy as np
 
 from .._ipopt import IterateRecorder
-from ..gaits import N_GAIT_PARAMS, gait_parameter_vector, symbolic_reference
 from ..models import cached_model
 from ..models.base import Model
 from ..params import ControlOrientedParams
-from ..simulate import closed_loop_functions
 from .data import PAPER_AMPLITUDE_MAP, CalibrationData, GaitRun, per_pattern
 
 #: the amplitude at which the amplitude map k is quoted: 13.9 deg, the paper's Figs. 5/6
