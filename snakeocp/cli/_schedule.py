@@ -15,7 +15,22 @@ from __future__ import annotations
 import math
 import warnings
 
-__all__ = ["load_schedule_arg", "scheduled_gait", "scheduled_point"]
+__all__ = ["load_schedule_arg", "load_schedule_file", "scheduled_gait", "scheduled_point",
+           "scheduled_predictor"]
+
+
+def load_schedule_file(path):
+    """The :class:`~snakeocp.calibration.schedule.Schedule` in the file at ``path``, or
+    None when there is no file or it holds plain coefficients.
+
+    Args:
+        path: the value of ``--params`` (None: not given).
+    """
+    if not path:
+        return None
+    from ..calibration.schedule import Schedule, is_schedule_file
+
+    return Schedule.load(path) if is_schedule_file(path) else None
 
 
 def load_schedule_arg(args):
@@ -111,3 +126,41 @@ def scheduled_gait(args, schedule, pattern, omega, beta, default_amplitude, defa
                "offsets_m": [list(o) for o in offsets], "power_factor": sc.power_factor,
                "inside_envelope": sc.inside}
     return gait, sc.params, details
+
+
+def scheduled_predictor(schedule, gait, n_links, kp=200.0, kd=50.0):
+    """``(coefficients, amplitude map [m/rad], details)`` of a control-oriented
+    prediction model standing for the complex-model ``gait`` (the MPC's commanded
+    gait); envelope warnings go to stderr.
+
+    Args:
+        schedule: the schedule.
+        gait: the commanded gait, revolute (its amplitude the complex model's joint
+            angle [rad]).
+        n_links: N of the run (the schedule's coefficients are for its own N).
+        kp: k_p of the joint PD that tracks the gait (checked against the envelope).
+        kd: k_d of that PD.
+    """
+    from ..calibration.schedule import GaitPoint
+    from ._common import info
+
+    if n_links != schedule.n_links:
+        raise ValueError(f"--links {n_links}: the gait schedule is calibrated for N = "
+                         f"{schedule.n_links} links; give --links {schedule.n_links}")
+    point = GaitPoint(gait.pattern, gait.amplitude, gait.frequency, gait.phase_shift)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        schedule.check_envelope(point, n_links=n_links, kp=kp, kd=kd)
+        sc = schedule.coefficients(point, warn=False)
+    for w in caught:
+        info(f"warning: {w.message}")
+    info(f"gait schedule: {gait.pattern} alpha = {math.degrees(gait.amplitude):.4g} deg, "
+         f"omega = {math.degrees(gait.frequency):.4g} deg/s, beta = "
+         f"{math.degrees(gait.phase_shift):.4g} deg -> k = {sc.amplitude_map:.6g} m/rad")
+    details = {"pattern": gait.pattern, "alpha_rad": gait.amplitude,
+               "omega": gait.frequency, "beta": gait.phase_shift,
+               "amplitude_map_m_per_rad": sc.amplitude_map,
+               "joint_amplitude_m": sc.joint_amplitude,
+               "coefficients": sc.params.coefficients(), "power_factor": sc.power_factor,
+               "inside_envelope": sc.inside}
+    return sc.params, sc.amplitude_map, details

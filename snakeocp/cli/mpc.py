@@ -98,9 +98,7 @@ def run(args) -> int:
                            nlp_solver=args.nlp_solver, tol=args.tol, max_iter=args.max_iter,
                            power_budget=args.power_budget)
     current = tuple(float(c) for c in args.current)
-    coefficients = model_params("control-oriented", args.links, args.params,
-                                links_given=given(args, "links"))
-    pred = make_model("control-oriented", _with_current(coefficients, current), current=True)
+    pred, schedule = _predictor(args, current, RAM2016_GAIT)
     plant = make_model(args.plant, _with_current(paper_params(args.plant, args.links), current),
                        **PLANT_OPTIONS[args.plant])
     info(f"mpc: {args.objective} on the {plant.name} plant, {settings.nlp_solver}, "
@@ -117,6 +115,8 @@ def run(args) -> int:
                start_position=list(args.start_position),
                start_heading_deg=args.start_heading_deg,
                settings=res.settings.to_dict(), wall_time=time.perf_counter() - t0)
+    if schedule is not None:
+        out["schedule"] = schedule
     if args.out:
         with atomic_write(args.out) as tmp:
             res.to_csv(tmp)
@@ -133,6 +133,37 @@ def run(args) -> int:
              f"{out['mean_forward_velocity_last_60s']:.4f} m/s, mean power "
              f"{out['mean_power_last_60s']:.4f} W")
     return 0 if res.success else 1
+
+
+def _predictor(args, current, gait):
+    """The prediction model and the JSON ``schedule`` entry (None without a schedule).
+
+    With a gait schedule (``--params`` from ``snakeocp calibrate --schedule``) the
+    predictor runs the coefficients the schedule gives at the commanded ``gait``,
+    and its joints take the scheduled amplitude map as their equivalence to the
+    plant's joint angles (the state map, the gait's shape, the joint limits and the
+    power map all convert through it). The schedule's power factor is reported, not
+    used: the MPC's budget is already in the plant's watts through the power map it
+    fits on the plant (docs/mpc.md)."""
+    import dataclasses
+
+    from ..models import make_model
+    from ._schedule import load_schedule_file, scheduled_predictor
+
+    schedule = load_schedule_file(args.params)
+    if schedule is None:
+        coefficients = model_params("control-oriented", args.links, args.params,
+                                    links_given=given(args, "links"))
+        return make_model("control-oriented", _with_current(coefficients, current),
+                          current=True), None
+    coefficients, k, details = scheduled_predictor(schedule, gait, args.links)
+    pred = make_model("control-oriented", _with_current(coefficients, current), current=True)
+    # a fresh model (nothing cached on it yet) whose joints map by the schedule's k
+    pred = dataclasses.replace(pred, joint=dataclasses.replace(pred.joint, per_radian=k))
+    details["power_factor_used"] = False
+    details["power_factor_note"] = ("the budget is in the plant's watts through the MPC's "
+                                    "power map fitted on the plant")
+    return pred, details
 
 
 def _with_current(params, current):
