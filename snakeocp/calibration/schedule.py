@@ -40,6 +40,7 @@ import numpy as np
 
 from ..gaits import PATTERNS, Gait, OffsetSchedule
 from ..params import ControlOrientedParams
+from ..validity import EnvelopeWarning, check_schedule
 from .schedule_file import (is_schedule_file, read_table, schedule_from_dict,
                             schedule_to_dict, to_toml)
 
@@ -77,10 +78,6 @@ _PAPER_VALUES = {
 BOUNDS = {q: (v / 30.0, v * 30.0) for q, v in _PAPER_VALUES.items()}
 BOUNDS["turning_gain"] = (BOUNDS["lambda_2_ratio"][0] / BOUNDS["lambda_1_ratio"][1],
                           BOUNDS["lambda_2_ratio"][1] / BOUNDS["lambda_1_ratio"][0])
-
-
-class EnvelopeWarning(UserWarning):
-    """A gait (or N, gains, model variant) outside the calibration's envelope."""
 
 
 @dataclass(frozen=True)
@@ -322,9 +319,9 @@ class Schedule:
     def check_envelope(self, point: GaitPoint, *, n_links: int | None = None,
                        kp: float | None = None, kd: float | None = None,
                        warn: bool = True) -> list[str]:
-        """What lies outside the envelope, each as a sentence naming the parameter,
-        its value and the range; warns (:class:`EnvelopeWarning`) unless ``warn`` is
-        False.
+        """What lies outside the envelope, as sentences naming the parameter, its
+        value and the range (:func:`snakeocp.validity.check_schedule`), issued as
+        :class:`EnvelopeWarning` unless ``warn`` is False.
 
         Args:
             point: the gait.
@@ -333,22 +330,10 @@ class Schedule:
             kd: the run's k_d, when known.
             warn: issue the warnings (else only return the sentences).
         """
-        msgs = []
-        env = self.envelope[point.pattern]
-        units = {"alpha": "deg", "omega": "deg/s", "beta": "deg"}
-        for name, val in point.degrees.items():
-            lo, hi = env[name]
-            if not (lo - 1e-9 <= val <= hi + 1e-9):
-                msgs.append(f"{name} = {val:.4g} {units[name]} lies outside the calibration "
-                            f"envelope [{lo:g}, {hi:g}] {units[name]} ({point.pattern})")
-        for name, val in (("n_links", n_links), ("kp", kp), ("kd", kd)):
-            if val is not None and float(val) != float(self.fixed[name]):
-                msgs.append(f"{name} = {val:g} differs from the calibration's {self.fixed[name]:g}")
-        if warn:
-            for m in msgs:
-                warnings.warn(f"{m}: the calibrated model is validated inside the envelope only",
-                              EnvelopeWarning, stacklevel=3)
-        return msgs
+        found = check_schedule(self, point, n_links=n_links, kp=kp, kd=kd)
+        for w in found if warn else ():
+            warnings.warn(w, stacklevel=3)
+        return [w.message for w in found]
 
     def values(self, point: GaitPoint) -> dict:
         """``{quantity: value}`` at the gait (no envelope check).

@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     except ConfigError as err:
         print(f"snakeocp {command}: error: {err}", file=sys.stderr)
         return 2
-    from ._common import set_progress
+    from ._common import collect_warnings, set_progress
     set_progress(not getattr(args, "no_progress", False))
     if getattr(args, "no_compile", False):
         from .. import compiled
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
         outputs = getattr(sys.modules.get(args.func.__module__), "OUTPUTS", None)
         if outputs:
             check_outputs(args, outputs)
-        with hard_stop_on_sigint(args.command):
+        with hard_stop_on_sigint(args.command), collect_warnings():
             status = int(args.func(args) or 0)
             for path in write_settings(args, resolved, rest):
                 print(f"wrote {path}", file=sys.stderr)

@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sys
+import warnings
 
 from .._json import to_jsonable
 
 __all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "model_params",
-           "pick_rad_or_deg", "Progress", "given", "declared_model", "joint_value", "set_progress"]
+           "pick_rad_or_deg", "Progress", "given", "declared_model", "joint_value", "set_progress",
+           "warn", "warn_all", "run_warnings", "collect_warnings"]
 
 #: whether progress bars may be drawn at all (``--no-progress`` turns them off)
 _PROGRESS = {"on": True}
+
+#: the warnings of the command being run, as :meth:`EnvelopeWarning.as_dict` records
+_WARNINGS: list[dict] = []
 
 
 def set_progress(on: bool) -> None:
@@ -25,9 +31,75 @@ def set_progress(on: bool) -> None:
 
 
 def emit_json(obj) -> None:
-    """Print one JSON object on stdout."""
+    """Print one JSON object on stdout; a dict gets the run's ``warnings`` list
+    (:func:`warn`), empty when there were none.
+
+    Args:
+        obj: the object (a dict for every command's result).
+    """
+    if isinstance(obj, dict) and "warnings" not in obj:
+        obj = {**obj, "warnings": run_warnings()}
     sys.stdout.write(json.dumps(to_jsonable(obj)) + "\n")
     sys.stdout.flush()
+
+
+def warn(finding) -> None:
+    """Report one warning of the run: ``warning: ...`` on stderr, and a record in
+    the JSON's ``warnings`` (``{quantity, value, range, unit, message}``, see
+    :mod:`snakeocp.validity`; a plain message has nulls). A repeat is dropped.
+
+    Args:
+        finding: an :class:`~snakeocp.validity.EnvelopeWarning`, another warning or
+            a message.
+    """
+    record = (finding.as_dict() if hasattr(finding, "as_dict") else
+              {"quantity": None, "value": None, "range": None, "unit": "",
+               "message": str(finding)})
+    if record in _WARNINGS:
+        return
+    _WARNINGS.append(record)
+    info(f"warning: {record['message']}")
+
+
+def warn_all(findings) -> list:
+    """:func:`warn` each finding; returns them.
+
+    Args:
+        findings: the warnings (e.g. from :func:`snakeocp.validity.check_trajectory`).
+    """
+    findings = list(findings)
+    for f in findings:
+        warn(f)
+    return findings
+
+
+def run_warnings() -> list[dict]:
+    """The warnings reported so far in this run (a copy)."""
+    return [dict(w) for w in _WARNINGS]
+
+
+@contextlib.contextmanager
+def collect_warnings():
+    """Run a command: the list of warnings starts empty, and every warning that
+    is issued through :mod:`warnings` inside the block as a ``UserWarning``
+    (snakeocp's envelope, gain and coefficient warnings) is reported by
+    :func:`warn` instead of Python's default display; other categories
+    (deprecations, numerical RuntimeWarnings) are shown as usual."""
+    from ..validity import EnvelopeWarning
+
+    _WARNINGS.clear()
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+        warnings.simplefilter("always", EnvelopeWarning)
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, UserWarning):
+                warn(message)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
 
 
 def info(msg: str) -> None:

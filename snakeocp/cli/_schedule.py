@@ -13,7 +13,6 @@ joints are angles is refused: nothing of it is dropped silently.
 from __future__ import annotations
 
 import math
-import warnings
 
 __all__ = ["load_schedule_arg", "load_schedule_file", "scheduled_gait", "scheduled_point",
            "scheduled_predictor"]
@@ -57,7 +56,7 @@ def load_schedule_arg(args):
 
 def scheduled_point(args, schedule, pattern, omega, beta, default_amplitude, ctrl, n_links):
     """``(alpha [rad], ScheduledCoefficients)`` for the complex-model gait of the command
-    line; envelope warnings go to stderr.
+    line; envelope warnings go to stderr and the JSON's ``warnings``.
 
     Args:
         args: the parsed command line (``alpha``, ``alpha_deg``, ``model``).
@@ -71,7 +70,8 @@ def scheduled_point(args, schedule, pattern, omega, beta, default_amplitude, ctr
         n_links: N.
     """
     from ..calibration.schedule import GaitPoint
-    from ._common import declared_model, info
+    from ..validity import check_schedule
+    from ._common import declared_model, info, warn_all
 
     if args.alpha is not None:
         raise ValueError("with a gait schedule (--params) give the amplitude as the complex "
@@ -80,12 +80,9 @@ def scheduled_point(args, schedule, pattern, omega, beta, default_amplitude, ctr
     alpha = (math.radians(args.alpha_deg) if args.alpha_deg is not None
              else default_amplitude / paper_k)
     point = GaitPoint(pattern, alpha, omega, beta)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        schedule.check_envelope(point, n_links=n_links, kp=ctrl.kp, kd=ctrl.kd)
-        sc = schedule.coefficients(point, warn=False)
-    for w in caught:
-        info(f"warning: {w.message}")
+    # the schedule's envelope takes precedence over the model's own range
+    warn_all(check_schedule(schedule, point, n_links=n_links, kp=ctrl.kp, kd=ctrl.kd))
+    sc = schedule.coefficients(point, warn=False)
     info(f"gait schedule: alpha = {math.degrees(alpha):.4g} deg -> {sc.joint_amplitude:.6g} m "
          f"(k = {sc.amplitude_map:.6g} m/rad), power factor {sc.power_factor:.6g}")
     return alpha, sc

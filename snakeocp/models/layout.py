@@ -57,6 +57,13 @@ class JointLayout:
             equivalent to one radian of a revolute joint (1 for a revolute joint;
             0.043 m per 13.9 deg for the prismatic one, the amplitudes of Figs. 5
             and 6, which give the two models equal link angles).
+        link_angle_limit: the largest link angle ``|theta_i|`` [rad], relative to
+            the heading, for which the model's derivation holds, or None when it
+            rests on no small-angle assumption. The prismatic joints of the
+            control-oriented model come from Assumption 1 (``sin^2 theta_i = 0``,
+            ``cos^2 theta_i = 1``, ``sin theta_i cos theta_i = theta_i``), valid for
+            ``|theta_i| < 20 deg`` (Remark 3); its link angles are
+            :meth:`link_angles`.
     """
 
     kind: str
@@ -66,6 +73,7 @@ class JointLayout:
     default_bound: float
     scale_param: str | None = None
     per_radian: float = 1.0
+    link_angle_limit: float | None = None
 
     @property
     def is_angle(self) -> bool:
@@ -84,6 +92,26 @@ class JointLayout:
             return amplitude
         return amplitude / self.per_radian * other.per_radian
 
+    def link_angles(self, phi, link_length: float) -> np.ndarray:
+        """The link angles relative to the heading [rad], shape (K, N), that joint
+        coordinates ``phi`` (shape (K, N-1)) stand for: for prismatic joints the
+        small-angle link angles ``theta_i = (phi_{i-1} + phi_i) / (2 l)`` of the
+        control-oriented model's derivation (its eq. (22), ``phi_0 = phi_N = 0``),
+        i.e. ``A^T phi / (2 l)``; for revolute joints the link angles about their
+        mean, the complex model's heading.
+
+        Args:
+            phi: joint coordinates in this joint's unit, shape (K, N-1).
+            link_length: the model's ``link_length`` [m] (prismatic joints only).
+        """
+        phi = np.atleast_2d(np.asarray(phi, dtype=float))
+        k, m = phi.shape
+        edge = np.zeros((k, 1))
+        if self.kind == "prismatic":
+            return (np.hstack([edge, phi]) + np.hstack([phi, edge])) / (2.0 * link_length)
+        theta = np.hstack([edge, np.cumsum(phi, axis=1)])   # link i+1 = link i + phi_i
+        return theta - theta.mean(axis=1, keepdims=True)
+
 
 #: the complex model's joints: relative link angles [rad], torques [N m]
 REVOLUTE = JointLayout("revolute", "rad", "N m", limit=math.pi / 2,
@@ -92,7 +120,8 @@ REVOLUTE = JointLayout("revolute", "rad", "N m", limit=math.pi / 2,
 PRISMATIC = JointLayout("prismatic", "m", "N", limit=1.0, default_bound=0.5,
                         scale_param="link_length",
                         # Figs. 5/6: 0.043 m <-> 13.9 deg (scenarios.PAPER_AMPLITUDE)
-                        per_radian=0.043 / math.radians(13.9))
+                        per_radian=0.043 / math.radians(13.9),
+                        link_angle_limit=math.radians(20.0))     # Remark 3
 
 
 def _rot(angle, vx, vy):

@@ -1,0 +1,134 @@
+"""The validity envelope (issue 14 item 6): a run outside the range its model was
+derived for, or outside the envelope of the calibrated file in use, is warned
+about by name, value and range, and every command's JSON lists the warnings."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from snakeocp.gaits import Gait, OffsetSchedule
+from snakeocp.kinematics import matrix_A
+from snakeocp.models import joint_layout, make_model
+from snakeocp.params import paper_params
+from snakeocp.validity import EnvelopeWarning, check_gait, check_motion, issue
+
+CO, CX = "control-oriented", "complex"
+
+
+@pytest.fixture(scope="module")
+def co_model():
+    return make_model(CO, paper_params(CO, 10))
+
+
+@pytest.fixture(scope="module")
+def cx_model():
+    return make_model(CX, paper_params(CX, 10))
+
+
+def test_prismatic_link_angles_are_the_papers_small_angle_angles():
+    """theta = A^T phi / (2 l) of eq. (22), against the matrix A of kinematics."""
+    rng = np.random.default_rng(3)
+    phi = rng.normal(size=(7, 9)) * 0.03
+    joint = joint_layout(CO)
+    got = joint.link_angles(phi, 0.14)
+    assert got == pytest.approx(phi @ matrix_A(10) / 0.28, abs=1e-15)
+
+
+def test_revolute_link_angles_give_back_the_joint_angles():
+    """phi_i = theta_{i+1} - theta_i, with link angles about their mean."""
+    rng = np.random.default_rng(4)
+    phi = rng.normal(size=(5, 9)) * 0.3
+    theta = joint_layout(CX).link_angles(phi, 0.07)
+    assert np.diff(theta, axis=1) == pytest.approx(phi, abs=1e-14)
+    assert theta.mean(axis=1) == pytest.approx(np.zeros(5), abs=1e-14)
+
+
+def test_the_paper_gait_lies_inside_and_a_large_amplitude_outside(co_model):
+    """0.043 m (Figs. 5/6) keeps |theta_i| < 20 deg; 0.07 m, where the speed optimum
+    goes, does not: the finding names link_angle, its value in deg and the range."""
+    p = paper_params(CO, 10)
+    assert check_gait(co_model, Gait("lateral", 0.043), p) == []
+    found = check_gait(co_model, Gait("lateral", 0.07), p)
+    assert [w.quantity for w in found] == ["link_angle"]
+    w = found[0]
+    # the largest link angle of the gait, computed here by hand: adjacent joints
+    # a beta apart give |phi_i + phi_(i-1)| <= 2 alpha cos(beta / 2)
+    expect = math.degrees(2 * 0.07 * math.cos(math.radians(20.0)) / 0.28)
+    assert w.value == pytest.approx(expect, rel=2e-3)
+    assert w.range == (-20.0, 20.0) and w.unit == "deg"
+    assert "20 deg" in w.message and f"{w.value:.4g}" in w.message
+
+
+def test_the_complex_model_has_no_small_angle_range_but_a_joint_limit(cx_model):
+    p = paper_params(CX, 10)
+    assert check_gait(cx_model, Gait("lateral", math.radians(60.0)), p) == []
+    found = check_gait(cx_model, Gait("lateral", math.radians(100.0)), p)
+    assert [w.quantity for w in found] == ["joint_coordinate"]
+    assert found[0].value == pytest.approx(100.0, rel=1e-3)
+
+
+def test_offsets_count_towards_the_link_angle(co_model):
+    """The offset phi_0 bends every link: the gait's motion includes each offset value."""
+    p = paper_params(CO, 10)
+    gait = Gait("lateral", 0.043, offset=0.0)
+    assert check_motion(co_model, gait.reference(np.linspace(0, 3, 50), 10)[0], p) == []
+    bent = Gait("lateral", 0.043, offset=OffsetSchedule(((10.0, 20.0, 0.03),)))
+    assert [w.quantity for w in check_gait(co_model, bent, p)] == ["link_angle"]
+
+
+def test_issue_raises_python_warnings_of_the_envelope_category(co_model):
+    found = check_gait(co_model, Gait("lateral", 0.07), paper_params(CO, 10))
+    with pytest.warns(EnvelopeWarning, match="link angle"):
+        issue(found)
+    assert found[0].as_dict()["quantity"] == "link_angle"
+
+
+def _json(main, argv, capsys):
+    rc = main(argv)
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    return json.loads(out.out), out.err
+
+
+def test_simulate_json_carries_the_warnings(capsys):
+    from snakeocp.cli import main
+
+    base = ["simulate", "--model", CO, "--t-final", "4", "--json"]
+    inside, err = _json(main, base + ["--alpha", "0.043"], capsys)
+    assert inside["warnings"] == [] and "warning" not in err
+    outside, err = _json(main, base + ["--alpha", "0.07"], capsys)
+    (w,) = outside["warnings"]
+    assert w["quantity"] == "link_angle" and w["value"] > 20.0 and w["range"] == [-20.0, 20.0]
+    assert "warning: link angle" in err
+
+
+def test_a_schedule_envelope_takes_precedence(tmp_path, capsys):
+    """With a schedule, its envelope is what counts: 25 deg lies inside the
+    lateral envelope (8-30 deg) though its link angles pass 20 deg; 35 deg does not."""
+    from snakeocp.calibration.schedule import Schedule
+    from snakeocp.cli import main
+
+    path = Schedule.constant().save(tmp_path / "paper.toml")
+    base = ["simulate", "--model", CO, "--t-final", "4", "--json", "--params", str(path)]
+    inside, _ = _json(main, base + ["--alpha-deg", "25"], capsys)
+    assert inside["warnings"] == []
+    outside, _ = _json(main, base + ["--alpha-deg", "35"], capsys)
+    assert [(w["quantity"], w["range"]) for w in outside["warnings"]] == [("alpha", [8.0, 30.0])]
+    assert outside["warnings"][0]["value"] == pytest.approx(35.0)
+
+
+def test_library_warnings_inside_a_command_reach_the_json(capsys):
+    """Warnings snakeocp issues through the warnings module while a command runs
+    (here a coefficient warning) are listed too, with null quantity."""
+    from snakeocp.cli._common import collect_warnings, emit_json
+
+    with collect_warnings():
+        paper_params(CO, 10).replace(c_n=0.1)       # c_n <= c_t warns
+        emit_json({"x": 1})
+    got = json.loads(capsys.readouterr().out)
+    assert [w["quantity"] for w in got["warnings"]] == [None]
+    assert "c_n" in got["warnings"][0]["message"]
