@@ -83,6 +83,10 @@ def hard_stop_on_sigint(label: str, grace: float = 1.0):
         done.set()
         signal.signal(signal.SIGINT, previous)
         signal.set_wakeup_fd(old_fd)
+        try:
+            writer.send(b"\0")     # wakes the watchdog now, not at its next 0.2 s poll
+        except OSError:
+            pass
         thread.join(1.0)
         reader.close()
         writer.close()

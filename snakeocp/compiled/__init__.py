@@ -2,9 +2,10 @@
 
 Three kinds of entries, all keyed by what built them and checked before use:
 
-* :func:`integrator`: a ``casadi.integrator`` whose derived functions (DAE
-  residual, Jacobians) are JIT-compiled C, saved with the code embedded
-  (``NAME-KEY.casadi``); it gives the virtual machine's results bit for bit;
+* :func:`integrator`: a ``casadi.integrator`` built on its DAE and the DAE's
+  Jacobian compiled into a shared library (``NAME_dae-KEY.so``, one per DAE,
+  whatever the grid or tolerances); it gives the virtual machine's results bit
+  for bit;
 * :func:`compile_function`: one Function (and its Jacobian) as a shared library
   (``NAME-KEY.so``), used for outputs evaluated along a trajectory;
 * :func:`load_or_build`: symbolic graphs (a model's Functions) serialised
@@ -66,7 +67,7 @@ def cache_info(folder: str | os.PathLike | None = None) -> dict:
         ``{"folder", "entries", "graphs", "bytes", "compiler", "enabled", "functions"}``
         (``graphs``: stored symbolic graphs, see :func:`load_or_build`), where
         ``functions`` lists ``{"function", "kind", "created", "bytes", "valid"}`` per
-        entry (``kind``: a compiled ``"function"`` or a JIT-compiled ``"integrator"``).
+        entry (``kind``: a compiled ``"function"`` or an ``"integrator"``'s DAE).
     """
     folder = Path(folder) if folder is not None else cache_dir()
     rows, total = [], 0
@@ -75,7 +76,7 @@ def cache_info(folder: str | os.PathLike | None = None) -> dict:
             rec = json.loads(meta.read_text())
         except (OSError, ValueError):
             rec = {}
-        lib = meta.with_suffix(".casadi" if "integrator" in rec else ".so")
+        lib = meta.with_suffix(".so")
         size = lib.stat().st_size if lib.is_file() else 0
         total += size
         rows.append({"function": rec.get("function", rec.get("integrator", meta.stem)),

@@ -6,8 +6,10 @@ import contextlib
 import hashlib
 import json
 import os
+import platform
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 import warnings
@@ -175,3 +177,47 @@ def fallback_notice(reason: str, name: str, t0: float) -> None:
         warnings.warn(f"snakeocp: compiled models are not used ({reason}); CasADi's "
                       "virtual machine evaluates them instead (same results, slower)",
                       CompileNotice, stacklevel=4)
+
+
+def cached_library(name: str, identity: str, source, extra: dict, folder, *,
+                   build: bool = True):
+    """``(path, "loaded" | "compiled")`` of the cache entry ``name-KEY.so`` (built
+    from ``source()`` when missing or damaged), or ``(None, "vm")`` after a notice.
+
+    Args:
+        name: the entry's name (file name prefix).
+        identity: what determines the source (the cache key hashes it with the
+            CasADi version, the compiler, its flags, the machine and ``extra``).
+        source: ``source()`` returns the C source; called only to build the entry.
+        extra: more JSON data for the key and the entry's record.
+        folder: cache folder (None: :func:`cache_dir`).
+        build: False: do not build a missing entry, return ``(None, "missing")``.
+    """
+    t0 = time.perf_counter()
+    cc = compiler()
+    if cc is None:
+        fallback_notice("no C compiler found (set SNAKEOCP_CC)", name, t0)
+        return None, "vm"
+    flags = compiler_flags()
+    info = {"function": name, "casadi": ca.__version__, "compiler": compiler_id(cc),
+            "flags": list(flags), "machine": platform.machine(), "platform": sys.platform,
+            **extra}
+    key = hashlib.sha256((json.dumps(info, sort_keys=True) + "\n" + identity).encode()
+                         ).hexdigest()[:32]
+    folder = Path(folder) if folder is not None else cache_dir()
+    stem = f"{name}-{key}"
+    lib, meta = folder / f"{stem}.so", folder / f"{stem}.json"
+    action = "loaded"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if not entry_ok(lib, meta, key):
+            if not build:
+                return None, "missing"
+            with locked(folder / f"{stem}.lock"):
+                if not entry_ok(lib, meta, key):      # another process may have built it
+                    build_library(source(), cc, flags, folder, lib, meta, key, info)
+                    action = "compiled"
+    except (OSError, RuntimeError) as err:
+        fallback_notice(f"building {stem} failed: {err}", name, t0)
+        return None, "vm"
+    return lib, action

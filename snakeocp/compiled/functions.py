@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-import platform
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import casadi as ca
 
-from ._common import (REPORTS, CompileReport, build_library, c_source, cache_dir, compiler,
-                      compiler_flags, compiler_id, enabled, entry_ok, fallback,
-                      fallback_notice, locked)
+from ._common import REPORTS, CompileReport, c_source, cached_library, enabled, fallback
 
 __all__ = ["compile_function", "compile_library"]
 
@@ -40,7 +34,7 @@ def compile_function(f: ca.Function, *, with_jacobian: bool = True,
     t0 = time.perf_counter()
     # the serialised graph identifies the Function (and is far cheaper to make
     # than its C source, which is generated only when the entry is built)
-    lib, action = _cached_library(f.name(), f.serialize(), lambda: c_source(f, with_jacobian),
+    lib, action = cached_library(f.name(), f.serialize(), lambda: c_source(f, with_jacobian),
                                   {"jacobian": with_jacobian}, folder)
     if lib is None:
         return f
@@ -83,38 +77,7 @@ def compile_library(name: str, identity: str, write_source, *,
             return path.read_text()
 
     t0 = time.perf_counter()
-    lib, action = _cached_library(name, identity, source, {"library": True}, folder)
+    lib, action = cached_library(name, identity, source, {"library": True}, folder)
     if lib is not None:
         REPORTS.append(CompileReport(name, action, time.perf_counter() - t0, str(lib)))
     return lib
-
-
-def _cached_library(name: str, identity: str, source, extra: dict, folder):
-    """``(path, "loaded" | "compiled")`` of the cache entry ``name-KEY.so`` (built
-    from ``source()`` when missing or damaged), or ``(None, "vm")`` after a notice."""
-    t0 = time.perf_counter()
-    cc = compiler()
-    if cc is None:
-        fallback_notice("no C compiler found (set SNAKEOCP_CC)", name, t0)
-        return None, "vm"
-    flags = compiler_flags()
-    info = {"function": name, "casadi": ca.__version__, "compiler": compiler_id(cc),
-            "flags": list(flags), "machine": platform.machine(), "platform": sys.platform,
-            **extra}
-    key = hashlib.sha256((json.dumps(info, sort_keys=True) + "\n" + identity).encode()
-                         ).hexdigest()[:32]
-    folder = Path(folder) if folder is not None else cache_dir()
-    stem = f"{name}-{key}"
-    lib, meta = folder / f"{stem}.so", folder / f"{stem}.json"
-    action = "loaded"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        if not entry_ok(lib, meta, key):
-            with locked(folder / f"{stem}.lock"):
-                if not entry_ok(lib, meta, key):      # another process may have built it
-                    build_library(source(), cc, flags, folder, lib, meta, key, info)
-                    action = "compiled"
-    except (OSError, RuntimeError) as err:
-        fallback_notice(f"building {stem} failed: {err}", name, t0)
-        return None, "vm"
-    return lib, action

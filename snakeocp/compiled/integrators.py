@@ -1,43 +1,36 @@
-"""CasADi integrators JIT-compiled once and saved with their code embedded."""
+"""CasADi integrators on a compiled DAE kept in the disk cache."""
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
-import platform
-import sys
-import tempfile
 import time
-from pathlib import Path
 
 import casadi as ca
 
-from ._common import (FORMAT, REPORTS, CompileReport, cache_dir, compiler, compiler_flags,
-                      compiler_id, eager, enabled, entry_ok, fallback_notice, locked,
-                      sha256_file)
+from ._common import (REPORTS, CompileReport, cache_dir, cached_library, compiler, eager,
+                      enabled, fallback_notice)
 
 __all__ = ["integrator"]
 
 
 def integrator(name: str, solver: str, dae: dict, t0: float, grid, opts: dict) -> ca.Function:
-    """``casadi.integrator`` with its functions JIT-compiled once and kept on disk.
+    """``casadi.integrator`` whose DAE is compiled C, kept on disk and shared.
 
-    The integrator is built exactly as ``casadi.integrator(name, solver, dae, t0,
-    grid, opts)`` would build it, with CasADi's JIT switched on for the functions
-    it derives from the DAE (residual, Jacobians, ...), and saved with the
-    compiled code embedded (``jit_serialize="embed"``). Later processes load the
-    file in tens of milliseconds. Compiling takes seconds (tens for the complex
-    model), so it is done on the *second* request of the same integrator (a
-    ``NAME-KEY.seen`` marker records the first): one-off grids never pay for it.
-    ``SNAKEOCP_COMPILE_EAGER=1`` compiles on the first request. Because the
-    compiled functions are the very
-    graphs the virtual machine would evaluate, results are the same as with
-    compilation off (bit-identical on the paper's scenarios).
+    The DAE (a Function of ``t, x, z, p, u``) and the Jacobian blocks the solver
+    asks for are generated as C and compiled once into a shared library
+    (``NAME_dae-KEY.so``), keyed by the DAE's serialised graph and the solver,
+    not by the output grid or the tolerances: one library serves every
+    integrator of that DAE. The integrator is then built by CasADi on the
+    library's functions (``casadi.external``), which takes milliseconds. The
+    Jacobian blocks are the very expressions the solver would derive from the
+    DAE itself, so the results are those of the virtual machine bit for bit.
 
-    The key hashes the DAE (serialised), the grid, the options, the CasADi
-    version, the compiler, its flags and the machine; the file's SHA-256 is
-    recorded beside it and checked before loading.
+    Compiling takes seconds, so it is done on the *second* request of an
+    integrator (model, grid, options; a ``NAME-KEY.seen`` marker records the
+    first): one-off grids never pay for it. ``SNAKEOCP_COMPILE_EAGER=1``
+    compiles on the first request. Where compilation is off or impossible, the
+    plain ``casadi.integrator`` is returned.
 
     Args:
         name, solver, t0, grid, opts: as for ``casadi.integrator``.
@@ -48,75 +41,84 @@ def integrator(name: str, solver: str, dae: dict, t0: float, grid, opts: dict) -
     grid = [float(g) for g in grid]
     if not enabled():
         return ca.integrator(name, solver, dae, t0, grid, opts)
-    cc = compiler()
-    if cc is None:
+    if compiler() is None:
         fallback_notice("no C compiler found (set SNAKEOCP_CC)", name, t_start)
         return ca.integrator(name, solver, dae, t0, grid, opts)
     empty = ca.SX(0, 1)
     f = ca.Function(f"{name}_dae", [dae.get(k, empty) for k in ca.dyn_in()],
                     [dae.get(k, empty) for k in ca.dyn_out()], ca.dyn_in(), ca.dyn_out())
-    flags = compiler_flags()
-    info = {"integrator": name, "solver": solver, "t0": float(t0), "grid": grid,
-            "options": opts, "casadi": ca.__version__, "compiler": compiler_id(cc),
-            "flags": list(flags), "machine": platform.machine(), "platform": sys.platform}
-    key = hashlib.sha256((json.dumps(info, sort_keys=True, default=str) + "\n"
-                          + f.serialize()).encode()).hexdigest()[:32]
-    folder = cache_dir()
-    stem = f"{name}-{key}"
-    path, meta = folder / f"{stem}.casadi", folder / f"{stem}.json"
-    jit = {"jit": True, "compiler": "shell", "jit_serialize": "embed",
-           "jit_temp_suffix": True, "jit_cleanup": False,
-           "jit_options": {"compiler": cc, "flags": list(flags), "verbose": False}}
-    action = "loaded"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        if not entry_ok(path, meta, key):
-            seen = folder / f"{stem}.seen"
-            if not seen.exists() and not eager():
-                # first use of this integrator (model, grid, options): compiling
-                # takes seconds, so it pays only for integrators that come back;
-                # this one runs on the VM and is compiled when it is asked again
-                seen.touch()
-                REPORTS.append(CompileReport(name, "deferred", time.perf_counter() - t_start))
-                return ca.integrator(name, solver, dae, t0, grid, opts)
-            with locked(folder / f"{stem}.lock"):
-                if not entry_ok(path, meta, key):
-                    build_integrator(name, solver, dae, t0, grid, {**opts, **jit}, folder,
-                                      path, meta, key, info)
-                    action = "compiled"
-        F = ca.Function.load(str(path))
-    except (OSError, RuntimeError) as err:
-        fallback_notice(f"building {stem} failed: {err}", name, t_start)
+    identity = f"{solver}\n{f.serialize()}"
+    extra = {"integrator": name, "solver": solver}
+
+    def source() -> str:
+        return _dae_source(f, solver, dae, opts)
+
+    lib, action = cached_library(f.name(), identity, source, extra, None, build=False)
+    if lib is None and action == "missing":
+        if not eager() and not _seen_before(name, solver, t0, grid, opts, identity):
+            # first use of this integrator (model, grid, options): compiling takes
+            # seconds, so it pays only for integrators that come back; this one
+            # runs on the VM and the DAE is compiled when it is asked for again
+            REPORTS.append(CompileReport(name, "deferred", time.perf_counter() - t_start))
+            return ca.integrator(name, solver, dae, t0, grid, opts)
+        lib, action = cached_library(f.name(), identity, source, extra, None)
+    if lib is None:
         return ca.integrator(name, solver, dae, t0, grid, opts)
-    REPORTS.append(CompileReport(name, action, time.perf_counter() - t_start, str(path)))
+    try:
+        F = ca.integrator(name, solver, ca.external(f.name(), str(lib)), t0, grid, opts)
+    except RuntimeError as err:
+        fallback_notice(f"loading {lib.name} failed: {err}", name, t_start)
+        return ca.integrator(name, solver, dae, t0, grid, opts)
+    REPORTS.append(CompileReport(name, action, time.perf_counter() - t_start, str(lib)))
     return F
 
 
-def build_integrator(name, solver, dae, t0, grid, opts, folder: Path, path: Path, meta: Path,
-                      key: str, info: dict) -> None:
-    """Build the JIT integrator in a private folder (CasADi's shell compiler works
-    in the current directory) and save it and its record atomically.
+def _seen_before(name: str, solver: str, t0: float, grid: list, opts: dict,
+                 identity: str) -> bool:
+    """Whether this integrator was asked for before (a ``.seen`` marker); marks it."""
+    info = {"integrator": name, "solver": solver, "t0": float(t0), "grid": grid,
+            "options": opts}
+    key = hashlib.sha256((json.dumps(info, sort_keys=True, default=str) + "\n"
+                          + identity).encode()).hexdigest()[:32]
+    seen = cache_dir() / f"{name}-{key}.seen"
+    if seen.exists():
+        return True
+    try:
+        seen.touch()
+    except OSError:
+        pass
+    return False
+
+
+def _dae_source(f: ca.Function, solver: str, dae: dict, opts: dict) -> str:
+    """C source of ``f`` and of its Jacobian ``jac_<name>`` (what
+    ``casadi.external`` differentiates with). The blocks the solver uses (its
+    ``jacF``) are taken from the integrator CasADi builds on the SX graph, so the
+    compiled Jacobian is the expression the VM would evaluate; the other blocks
+    come from ``f.jacobian()``.
 
     Args:
-        name, solver, dae, t0, grid, opts: as for ``casadi.integrator`` (``opts``
-            with the JIT options).
-        folder: the cache folder (the build folder is made inside it).
-        path, meta: the entry's ``.casadi`` file and its ``.json`` record.
-        key: the cache key, recorded in ``meta``.
-        info: what the key was computed from, recorded in ``meta``.
+        f: the DAE Function.
+        solver: the integrator plugin.
+        dae: the DAE as SX expressions.
+        opts: the integrator options.
     """
-    cwd = os.getcwd()
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
-        os.chdir(tmp)
-        try:
-            F = ca.integrator(name, solver, dae, t0, grid, opts)
-        finally:
-            os.chdir(cwd)
-        tmp_file = Path(tmp) / "F.casadi"
-        F.save(str(tmp_file))
-        os.replace(tmp_file, path)
-        record = {**info, "key": key, "format": FORMAT, "sha256": sha256_file(path),
-                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-        meta_tmp = Path(tmp) / "F.json"
-        meta_tmp.write_text(json.dumps(record, indent=1, default=str))
-        os.replace(meta_tmp, meta)
+    jac = f.jacobian()
+    syms = [ca.SX.sym(jac.name_in(k), jac.sparsity_in(k)) for k in range(jac.n_in())]
+    by_name = dict(zip(jac.name_in(), syms))
+    every = dict(zip(jac.name_out(), jac.call(syms)))
+    used = {}
+    vm = ca.integrator("jacobian_source", solver, dae, 0.0, [1.0], opts)
+    if vm.has_function("jacF"):
+        jac_f = vm.get_function("jacF")
+        used = dict(zip(jac_f.name_out(), jac_f.call([by_name[n] for n in jac_f.name_in()])))
+    blocks = []
+    for k, block in enumerate(jac.name_out()):
+        value = used.get(block)
+        ok = value is not None and value.sparsity() == jac.sparsity_out(k)
+        blocks.append(value if ok else every[block])
+    jac_named = ca.Function(f"jac_{f.name()}", syms, blocks, jac.name_in(), jac.name_out())
+    cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+    cg.add(f)
+    cg.add(jac_named)
+    return cg.dump()

@@ -1,0 +1,60 @@
+"""Start-up of the commands: what they import and what they wait for."""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+from snakeocp.cli._interrupt import hard_stop_on_sigint
+
+
+def test_sigint_watchdog_leaves_at_once():
+    """The Ctrl-C watchdog is woken when its block ends, not at its next poll
+    (0.2 s): a command pays nothing for it."""
+    walls = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        with hard_stop_on_sigint("test"):
+            pass
+        walls.append(time.perf_counter() - t0)
+    assert statistics.median(walls) < 0.05, walls
+
+
+def test_one_compiled_dae_serves_every_grid(tmp_path, monkeypatch):
+    """A simulation split into segments of different lengths asks for integrators on
+    different output grids: they share one compiled library (built once, loaded for
+    the other grids without a deferral) and give the VM's trajectory bit for bit."""
+    import numpy as np
+    import pytest
+
+    from snakeocp import compiled
+    from snakeocp.gaits import Gait, JointPD, OffsetSchedule
+    from snakeocp.models import make_model
+    from snakeocp.params import paper_params
+    from snakeocp.simulate import simulate
+
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("SNAKEOCP_COMPILE_EAGER", "1")
+    monkeypatch.delenv("SNAKEOCP_NO_COMPILE", raising=False)
+    gait = Gait("lateral", amplitude=0.04, frequency=2.0, phase_shift=0.7,
+                offset=OffsetSchedule(((1.0, 1.6, 0.01),)))
+    t = np.linspace(0.0, 3.0, 31)                  # segments of 1, 0.6 and 1.4 s
+
+    def run():
+        compiled.REPORTS.clear()
+        model = make_model("control-oriented", paper_params("control-oriented", 4))
+        tr = simulate(model, gait, JointPD(), timepts=t, rtol=1e-8, atol=1e-8)
+        return tr, [r.action for r in compiled.REPORTS if r.name.endswith("_acceleration")]
+
+    try:
+        compiled.set_enabled(False)
+        vm, _ = run()
+        compiled.set_enabled(True)
+        first, actions = run()
+    finally:
+        compiled.set_enabled(None)
+    assert actions == ["compiled", "loaded", "loaded"]
+    assert len(list((tmp_path / "cache").glob("*_acceleration_dae-*.so"))) == 1
+    assert np.array_equal(first.x, vm.x) and np.array_equal(first.t, vm.t)
