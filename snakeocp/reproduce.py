@@ -9,6 +9,7 @@ from .models import make_model
 from .reports import trajectory_summary
 from .scenarios import paper_scenario
 from .simulate import simulate
+from .validity import check_trajectory, issue
 
 __all__ = ["reproduce_figures", "run_scenario", "FIGURES"]
 
@@ -18,6 +19,7 @@ FIGURES = {"fig5": "Fig. 5: lateral undulation", "fig6": "Fig. 6: eel-like motio
 def run_scenario(name: str, model_name: str, *, solver="idas", rtol=1e-8, atol=1e-8,
                  params=None, progress: Callable | None = None, model=None):
     """Simulate the paper's scenario ``name`` on ``model_name``; returns (traj, summary).
+    A run outside its model's range issues an :class:`~snakeocp.validity.EnvelopeWarning`.
 
     Args:
         name: the scenario (see :func:`~snakeocp.scenarios.paper_scenario`).
@@ -34,6 +36,7 @@ def run_scenario(name: str, model_name: str, *, solver="idas", rtol=1e-8, atol=1
     timepts = sc.timepts()
     traj = simulate(model, sc.gait, sc.controller, timepts=timepts, params=params,
                     solver=solver, rtol=rtol, atol=atol, progress=progress)
+    issue(check_trajectory(model, traj))          # the model's range (snakeocp.validity)
     return traj, trajectory_summary(traj, sc.velocity_window, sc.turns)
 
 

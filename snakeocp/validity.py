@@ -30,7 +30,7 @@ import warnings
 import numpy as np
 
 __all__ = ["EnvelopeWarning", "check_motion", "check_trajectory", "check_gait",
-           "check_schedule", "issue", "gait_motion"]
+           "check_schedule", "issue", "gait_motion", "worst_of"]
 
 
 class EnvelopeWarning(UserWarning):
@@ -65,6 +65,8 @@ class EnvelopeWarning(UserWarning):
 
 
 def _param(params, names, name: str):
+    if isinstance(params, dict):
+        return float(params[name]) if name in params else None
     if hasattr(params, name):
         return float(getattr(params, name))
     if names is not None and name in names:
@@ -78,8 +80,8 @@ def check_motion(model, phi, params, *, t=None, what: str = "the run") -> list[E
     Args:
         model: the :class:`~snakeocp.models.Model` (what its joint layout declares).
         phi: joint coordinates in the model's joint unit, shape (K, N-1).
-        params: the coefficients (a parameter dataclass, or the numeric vector in
-            the order of ``model.param_names``).
+        params: the coefficients (a parameter dataclass, a dict by name, or the
+            numeric vector in the order of ``model.param_names``).
         t: the sample times [s] of ``phi`` (for the message), or None.
         what: what the motion is, for the message (``"the run"``, ``"the gait"``).
     """
@@ -198,6 +200,26 @@ def check_schedule(schedule, point, *, n_links=None, kp=None, kd=None) -> list[E
                 f"{name} = {val:g} differs from the calibration's {ref:g}{tail}",
                 name, float(val), (ref, ref), ""))
     return found
+
+
+def worst_of(findings, n_total: int, what: str = "points") -> list[EnvelopeWarning]:
+    """One finding per quantity out of many runs (a sweep's points): the one with
+    the largest ``|value|``, its message prefixed with how many runs had one.
+
+    Args:
+        findings: one list of :class:`EnvelopeWarning` per run.
+        n_total: the number of runs.
+        what: what a run is, for the message.
+    """
+    worst: dict = {}
+    count: dict = {}
+    for run in findings:
+        for w in run:
+            count[w.quantity] = count.get(w.quantity, 0) + 1
+            if w.quantity not in worst or abs(w.value or 0.0) > abs(worst[w.quantity].value or 0.0):
+                worst[w.quantity] = w
+    return [EnvelopeWarning(f"{count[q]} of {n_total} {what}: the largest: {w.message}",
+                            w.quantity, w.value, w.range, w.unit) for q, w in worst.items()]
 
 
 def issue(findings, stacklevel: int = 2) -> list[EnvelopeWarning]:

@@ -132,3 +132,67 @@ def test_library_warnings_inside_a_command_reach_the_json(capsys):
     got = json.loads(capsys.readouterr().out)
     assert [w["quantity"] for w in got["warnings"]] == [None]
     assert "c_n" in got["warnings"][0]["message"]
+
+
+def test_a_bang_bang_joint_motion_at_the_default_bound_is_flagged(co_model):
+    """A free-form optimum that switches every joint between the default bound
+    (half a link, 0.07 m) puts neighbouring links at 0.14 m / 0.28 m = 28.6 deg."""
+    p = paper_params(CO, 10)
+    bound = co_model.joint.default_bound * p.link_length
+    t = np.linspace(0.0, 1.0, 40, endpoint=False)
+    phi = bound * np.sign(np.sin(2 * np.pi * t[:, None] + 0.3 * np.arange(9)))
+    (w,) = check_motion(co_model, phi, p, what="the optimised gait")
+    assert w.quantity == "link_angle"
+    assert w.value == pytest.approx(math.degrees(2 * bound / (2 * p.link_length)), rel=1e-12)
+
+
+def test_stability_warns_on_its_gait(capsys):
+    from snakeocp.cli import main
+
+    main(["stability", "--model", CO, "--pattern", "lateral", "--alpha", "0.07", "--json"])
+    got = json.loads(capsys.readouterr().out)
+    assert [w["quantity"] for w in got["warnings"]] == ["link_angle"]
+
+
+def test_animate_warns_on_its_run(tmp_path, capsys):
+    from snakeocp.cli import main
+
+    got, _ = _json(main, ["animate", "--model", CO, "--alpha", "0.07", "--t-final", "1.5",
+                          "--fps", "2", "--dpi", "30", "--out", str(tmp_path / "a.gif"),
+                          "--json"], capsys)
+    assert [w["quantity"] for w in got["warnings"]] == ["link_angle"]
+
+
+def test_sweep_warns_once_with_the_worst_point(tmp_path, capsys):
+    from snakeocp.cli import main
+
+    got, err = _json(main, ["sweep", "--model", CO, "--grid", "alpha=0.03,0.05,0.07,0.08",
+                            "--periods", "5", "--out", str(tmp_path / "s.jsonl"), "--json"],
+                     capsys)
+    (w,) = got["warnings"]
+    assert w["quantity"] == "link_angle" and w["message"].startswith("2 of 4 sweep points")
+    p = paper_params(CO, 10)
+    worst = check_gait(make_model(CO, p), Gait("lateral", 0.08), p)[0]
+    assert w["value"] == pytest.approx(worst.value, rel=1e-12)
+
+
+def test_follow_path_on_the_control_oriented_model_warns(capsys):
+    """The RAM 2016 eel gait (40 deg, mapped by the paper's pairing to 0.124 m) bends
+    the control-oriented model's links far beyond 20 deg."""
+    from snakeocp.cli import main
+
+    got, _ = _json(main, ["follow-path", "--model", CO, "--t-final", "5", "--json"], capsys)
+    assert [w["quantity"] for w in got["warnings"]] == ["link_angle"]
+    assert got["warnings"][0]["value"] > 30.0
+
+
+def test_optimised_gait_at_the_amplitude_bound_warns(capsys):
+    """The speed optimum drives alpha to the default bound (0.07 m): the warning
+    fires on the optimum's own joint motion."""
+    from snakeocp.cli import main
+
+    got, _ = _json(main, ["optimise-gait", "--model", CO, "--pattern", "lateral",
+                          "--objective", "speed", "--intervals", "10", "--no-resimulate",
+                          "--json"], capsys)
+    assert got["alpha"] == pytest.approx(0.07, rel=1e-5)
+    assert [w["quantity"] for w in got["warnings"]] == ["link_angle"]

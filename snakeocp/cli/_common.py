@@ -12,7 +12,7 @@ from .._json import to_jsonable
 
 __all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "model_params",
            "pick_rad_or_deg", "Progress", "given", "declared_model", "joint_value", "set_progress",
-           "warn", "warn_all", "run_warnings", "collect_warnings"]
+           "warn", "warn_all", "run_warnings", "collect_warnings", "check_validity"]
 
 #: whether progress bars may be drawn at all (``--no-progress`` turns them off)
 _PROGRESS = {"on": True}
@@ -71,6 +71,33 @@ def warn_all(findings) -> list:
     for f in findings:
         warn(f)
     return findings
+
+
+def check_validity(model, traj=None, *, gait=None, params=None, motion=None,
+                   scheduled: bool = False, what: str = "the run") -> list:
+    """Warn (:func:`warn`) where a run leaves the range its model was derived for
+    (:mod:`snakeocp.validity`); returns the findings. With a gait schedule in use
+    its envelope, checked where the schedule is applied, takes precedence and the
+    model's own range is not checked.
+
+    Args:
+        model: the model run.
+        traj: the trajectory (its joint coordinates are checked), or None.
+        gait: a gait whose reference motion is checked (without ``traj``).
+        params: the coefficients (with ``gait`` or ``motion``).
+        motion: joint coordinates, shape (K, N-1), to check (without ``traj``).
+        scheduled: a gait schedule is in use.
+        what: what ``motion`` is, for the message.
+    """
+    from .. import validity
+
+    if scheduled:
+        return []
+    if traj is not None:
+        return warn_all(validity.check_trajectory(model, traj))
+    if motion is not None:
+        return warn_all(validity.check_motion(model, motion, params, what=what))
+    return warn_all(validity.check_gait(model, gait, params))
 
 
 def run_warnings() -> list[dict]:

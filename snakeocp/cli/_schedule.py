@@ -128,7 +128,7 @@ def scheduled_gait(args, schedule, pattern, omega, beta, default_amplitude, defa
 def scheduled_predictor(schedule, gait, n_links, kp=200.0, kd=50.0):
     """``(coefficients, amplitude map [m/rad], details)`` of a control-oriented
     prediction model standing for the complex-model ``gait`` (the MPC's commanded
-    gait); envelope warnings go to stderr.
+    gait); envelope warnings go to stderr and the JSON's ``warnings``.
 
     Args:
         schedule: the schedule.
@@ -139,18 +139,15 @@ def scheduled_predictor(schedule, gait, n_links, kp=200.0, kd=50.0):
         kd: k_d of that PD.
     """
     from ..calibration.schedule import GaitPoint
-    from ._common import info
+    from ..validity import check_schedule
+    from ._common import info, warn_all
 
     if n_links != schedule.n_links:
         raise ValueError(f"--links {n_links}: the gait schedule is calibrated for N = "
                          f"{schedule.n_links} links; give --links {schedule.n_links}")
     point = GaitPoint(gait.pattern, gait.amplitude, gait.frequency, gait.phase_shift)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        schedule.check_envelope(point, n_links=n_links, kp=kp, kd=kd)
-        sc = schedule.coefficients(point, warn=False)
-    for w in caught:
-        info(f"warning: {w.message}")
+    warn_all(check_schedule(schedule, point, n_links=n_links, kp=kp, kd=kd))
+    sc = schedule.coefficients(point, warn=False)
     info(f"gait schedule: {gait.pattern} alpha = {math.degrees(gait.amplitude):.4g} deg, "
          f"omega = {math.degrees(gait.frequency):.4g} deg/s, beta = "
          f"{math.degrees(gait.phase_shift):.4g} deg -> k = {sc.amplitude_map:.6g} m/rad")

@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 
 from ..params import MODEL_NAMES
-from ._common import Progress, add_json_flag, emit_json, info
+from ._common import Progress, add_json_flag, check_validity, emit_json, info
 from ._output import Output, atomic_write
 from .simulate import add_gait_arguments, resolve_run
 
@@ -66,6 +66,7 @@ def _follow(args, model_name, path):
                                  current=args.current)
     res = run_setup(setup, t_final=args.t_final or 120.0, path=path,
                     raise_on_failure=False, progress=Progress(f"follow path {model_name}"))
+    check_validity(setup.model, res.trajectory)
     return res.trajectory
 
 
@@ -81,6 +82,7 @@ def _simulate(args, model_name, path=None):
                     rtol=args.rtol, atol=args.atol, progress=prog, raise_on_failure=False)
     if not traj.success:
         info(f"warning: {traj.message}; animating what was computed")
+    check_validity(model, traj, scheduled=getattr(args, "schedule_details", None) is not None)
     return traj
 
 

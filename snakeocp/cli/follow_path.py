@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
-from ._common import add_json_flag, emit_json, given, info, model_params
+from ._common import add_json_flag, check_validity, emit_json, given, info, model_params
 from ._output import Output, atomic_write
 from ._schedule import load_schedule_arg
 
@@ -125,16 +124,13 @@ def run(args) -> int:
     schedule = load_schedule_arg(args)
     params = None if schedule is not None else model_params(
         args.model, args.links, args.params, links_given=given(args, "links"))
-    with warnings.catch_warnings(record=True) as caught:       # envelope and gain warnings
-        warnings.simplefilter("always")
-        setup = path_following_setup(
-            args.model, pattern=args.pattern, alpha_deg=args.alpha_deg,
-            omega_deg=args.omega_deg, beta_deg=args.beta_deg, guidance=args.guidance,
-            lookahead=args.lookahead, integral_gain=args.sigma, current=args.current,
-            params=params, controller=JointPD(args.kp, args.kd), speed=args.speed,
-            n_links=args.links, schedule=schedule)
-    for w in caught:
-        info(f"warning: {w.message}")
+    # envelope and gain warnings go to the JSON's warnings (cli._common.collect_warnings)
+    setup = path_following_setup(
+        args.model, pattern=args.pattern, alpha_deg=args.alpha_deg,
+        omega_deg=args.omega_deg, beta_deg=args.beta_deg, guidance=args.guidance,
+        lookahead=args.lookahead, integral_gain=args.sigma, current=args.current,
+        params=params, controller=JointPD(args.kp, args.kd), speed=args.speed,
+        n_links=args.links, schedule=schedule)
     scheduled = _schedule_details(setup.scheduled)
     wn, zeta = triple_pole(setup.speed, setup.law.lookahead)
     heading = HeadingController.design(
@@ -148,12 +144,9 @@ def run(args) -> int:
          + (f", sigma = {law.integral_gain:.4g} m/s" if law.integral else ""))
     start = {"start_position": tuple(args.start_position),
              "start_heading": math.radians(args.start_heading_deg)}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        res = run_setup(setup, t_final=args.t_final, path=path, start=start, law=law,
-                        dt=args.dt, raise_on_failure=False)
-    for w in caught:
-        info(f"warning: {w.message}")
+    res = run_setup(setup, t_final=args.t_final, path=path, start=start, law=law,
+                    dt=args.dt, raise_on_failure=False)
+    check_validity(setup.model, res.trajectory, scheduled=setup.scheduled is not None)
     out = res.summary()
     out.update(model=setup.model.name, guidance=law.name, lookahead=law.lookahead,
                integral_gain=law.integral_gain, design_speed=setup.speed,

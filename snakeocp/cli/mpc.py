@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import time
 
-from ._common import add_json_flag, emit_json, given, info, model_params
+from ._common import add_json_flag, check_validity, emit_json, given, info, model_params
 from ._output import Output, atomic_write
 
 #: the files this command writes (checked before the run, see snakeocp.cli._output)
@@ -108,6 +108,7 @@ def run(args) -> int:
                   plant_params=plant.default_params, predictor_params=pred.default_params,
                   start_position=tuple(args.start_position),
                   start_heading=math.radians(args.start_heading_deg), raise_on_failure=False)
+    _check_validity(plant, pred, res.trajectory, scheduled=schedule is not None)
     out = res.summary()
     out.update(plant=plant.name, objective=args.objective, nlp_solver=args.nlp_solver,
                horizon=settings.stages / settings.rate, stages=settings.stages,
@@ -164,6 +165,18 @@ def _predictor(args, current, gait):
     details["power_factor_note"] = ("the budget is in the plant's watts through the MPC's "
                                     "power map fitted on the plant")
     return pred, details
+
+
+def _check_validity(plant, pred, traj, scheduled: bool) -> None:
+    """Warn where the plant leaves its range, and where the prediction model is run
+    outside its own: along the plant's joint motion in the predictor's joint unit
+    (the MPC's equivalence, ``JointLayout.per_radian``); with a schedule its
+    envelope was checked instead."""
+    check_validity(plant, traj)
+    if not scheduled and plant.joint != pred.joint and len(traj.t):
+        phi = plant.joint.equivalent_amplitude(traj.joint_coordinates, pred.joint)
+        check_validity(pred, motion=phi, params=pred.default_params,
+                       what="the prediction model's motion (the plant's, mapped)")
 
 
 def _with_current(params, current):

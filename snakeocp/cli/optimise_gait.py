@@ -6,7 +6,8 @@ import json
 import math
 from pathlib import Path
 
-from ._common import add_json_flag, emit_json, given, info, joint_value, model_params
+from ._common import (add_json_flag, check_validity, emit_json, given, info, joint_value,
+                      model_params)
 from ._output import Output, atomic_write, check_outputs, partial_path
 
 
@@ -210,6 +211,10 @@ def run(args) -> int:
                          resimulate_solution=not args.no_resimulate, raise_on_failure=False)
     summary = sol.to_dict()
     summary["limits"] = limits
+    sampled = sol.refined if sol.refined is not None else sol.grid
+    if sampled is not None:        # the optimum's own joint motion (bound-hitting, bang-bang)
+        check_validity(model, motion=sampled.joint_coordinates, params=params,
+                       what="the optimised gait")
     out = args.out or (_FREE_DEFAULT if args.pattern == "free" else None)
     if interrupt.fired:
         return _interrupted(sol, summary, out, args.json)

@@ -10,9 +10,8 @@ from ..models import make_model
 from ..reports import trajectory_summary
 from ..scenarios import DEFAULT_AMPLITUDE, SCENARIOS, paper_scenario, sample_times
 from ..simulate import SimulationInterrupted, simulate
-from ..validity import check_trajectory
-from ._common import (Progress, add_json_flag, emit_json, info, joint_value, model_params,
-                      warn_all)
+from ._common import (Progress, add_json_flag, check_validity, emit_json, info, joint_value,
+                      model_params)
 from ._output import Output, atomic_write, partial_path
 from ._schedule import load_schedule_arg, scheduled_gait
 
@@ -237,8 +236,7 @@ def run(args) -> int:
         raise
     if not traj.success:
         return _report_failure(traj, args)
-    if getattr(args, "schedule_details", None) is None:    # else: the schedule's envelope
-        warn_all(check_trajectory(model, traj))
+    check_validity(model, traj, scheduled=getattr(args, "schedule_details", None) is not None)
     summary = trajectory_summary(traj, window, turns)
     if args.window is None:
         if summary.get("velocity_window") is not None:

@@ -9,8 +9,8 @@ import numpy as np
 from ..gaits import Gait, JointPD
 from ..models import make_model
 from ..scenarios import PAPER_AMPLITUDE
-from ._common import (add_json_flag, emit_json, given, info, joint_value, model_params,
-                      pick_rad_or_deg)
+from ._common import (add_json_flag, check_validity, emit_json, given, info, joint_value,
+                      model_params, pick_rad_or_deg)
 from ._schedule import load_schedule_arg, scheduled_point
 
 
@@ -98,6 +98,7 @@ def run(args) -> int:
     ctrl = JointPD(args.kp, args.kd, "acceleration")
     gait, params, scheduled = _gait_and_params(args, ctrl)
     model = make_model(args.model, params)
+    check_validity(model, gait=gait, params=params, scheduled=scheduled is not None)
 
     out = {"model": model.name, "gait": gait.to_dict(),
            "controller": {"kp": ctrl.kp, "kd": ctrl.kd, "kind": ctrl.kind},

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ._common import Progress, add_json_flag, declared_model, emit_json, info
+from ._common import Progress, add_json_flag, declared_model, emit_json, info, warn_all
 from ._output import IMAGE_SUFFIXES, Output, atomic_write, check_outputs
 
 #: the files this command writes (checked before the run, see snakeocp.cli._output);
@@ -220,6 +220,23 @@ def build_spec(args):
                      options=options, rtol=args.rtol, atol=args.atol, solver=args.solver)
 
 
+def _check_validity(spec) -> None:
+    """Warn, once per quantity with the worst point, where the sweep's gaits leave the
+    model's range (:mod:`snakeocp.validity`, on each point's reference motion)."""
+    from .. import validity
+    from ..gaits import Gait
+
+    model = declared_model(spec.model)        # what the model declares (its joints)
+    found = []
+    for i in range(spec.n_points):
+        s = spec.settings(i)
+        v = s["values"]
+        gait = Gait(s["pattern"], v["alpha"], v["omega"], v["beta"], v["offset"])
+        found.append(validity.check_motion(model, validity.gait_motion(gait, int(v["n_links"])),
+                                           v, what=f"point {i}'s gait"))
+    warn_all(validity.worst_of(found, spec.n_points, "sweep points"))
+
+
 def run(args) -> int:
     """Run (or resume) the sweep, then write the requested files and the summary;
     returns the exit status.
@@ -241,6 +258,7 @@ def run(args) -> int:
         heatmaps.append((*parts, path))
     check_outputs(args, {"heatmap": Output(IMAGE_SUFFIXES), **OUTPUTS},
                   values={"heatmap": [h[-1] for h in heatmaps]})
+    _check_validity(spec)
     info(f"sweep of the {spec.model} model: {spec.n_points} points over "
          f"{', '.join(spec.swept)}; results in {args.out}")
     progress = Progress("sweep", enabled=not args.no_progress)
