@@ -196,3 +196,21 @@ def test_optimised_gait_at_the_amplitude_bound_warns(capsys):
                           "--json"], capsys)
     assert got["alpha"] == pytest.approx(0.07, rel=1e-5)
     assert [w["quantity"] for w in got["warnings"]] == ["link_angle"]
+
+
+def test_calibrate_warns_on_gaits_its_fitted_model_runs_at_large_angles(tmp_path, capsys):
+    """35 deg of the complex model, mapped by the paper's pairing (k = 0.177 m/rad)
+    to 0.108 m, bends the control-oriented model's links past 40 deg."""
+    from snakeocp.calibration import GaitSpec, generate_data
+    from snakeocp.cli import main
+
+    kw = dict(periods=3, turns=((1, 2, 1 / 6),), velocity_window=(1.0, 2.0))
+    specs = [GaitSpec("big", "lateral", math.radians(35), **kw),
+             GaitSpec("small", "lateral", math.radians(8), role="test", **kw)]
+    path = generate_data(specs, n_links=4, samples_per_period=8).to_netcdf(tmp_path / "d.nc")
+    main(["calibrate", "--data", str(path), "--json", "--no-identifiability", "--max-iter",
+          "2", "--free", "c_n", "--amplitude-map", "fixed"])
+    got = json.loads(capsys.readouterr().out)
+    (w,) = [w for w in got["warnings"] if w["quantity"] == "link_angle"]
+    assert w["message"].startswith("1 of 2 calibration gaits") and "gait big" in w["message"]
+    assert w["value"] > 40.0

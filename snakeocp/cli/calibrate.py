@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ._common import Progress, add_json_flag, emit_json, info
+from ._common import Progress, add_json_flag, declared_model, emit_json, info, warn, warn_all
 from ._output import Output, atomic_write
 
 
@@ -137,8 +137,9 @@ def run(args) -> int:
                  verbose=args.verbose and not args.json, raise_on_failure=False)
     info(f"{result.message} ({result.wall_time:.1f} s)")
     if result.at_bound:
-        info(f"warning: {', '.join(result.at_bound)} ended on the bound "
+        warn(f"{', '.join(result.at_bound)} ended on the bound "
              f"(a factor {args.bound_factor:g} from the paper's value)")
+    _check_validity(result, data)
     report = calibration_report(result, data, with_identifiability=not args.no_identifiability,
                                 progress=info)
     coeffs = result.coefficient_table()
@@ -168,6 +169,27 @@ def run(args) -> int:
     return 0 if result.success else 1
 
 
+def _check_validity(result, data) -> None:
+    """Warn where the fitted control-oriented model runs its gaits outside its own
+    range (:mod:`snakeocp.validity`): each gait of the data, mapped by the fitted
+    amplitude map (offsets of the turns by the same multiplier), as a reference
+    motion; one warning per quantity, the worst gait."""
+    from .. import validity
+    from ..calibration.parameterisation import joint_amplitude
+    from ..params import ControlOrientedParams
+
+    model = declared_model("control-oriented")
+    params = ControlOrientedParams.paper(data.n_links).replace(**result.coefficients)
+    found = []
+    for run in data.runs:
+        g = run.spec
+        a = joint_amplitude(g.amplitude, g.pattern, result.amplitude_map,
+                            result.amplitude_exponent)
+        found.append(validity.check_motion(model, validity.gait_motion(g.gait(a), data.n_links),
+                                           params, what=f"gait {g.name} (fitted map)"))
+    warn_all(validity.worst_of(found, len(data.runs), "calibration gaits"))
+
+
 def run_schedule(args) -> int:
     """``snakeocp calibrate --schedule``: fit, validate, write the schedule file.
 
@@ -179,7 +201,7 @@ def run_schedule(args) -> int:
     if args.out and Path(args.out).suffix.lower() not in (".toml", ".json"):
         raise ValueError(f"--out must end in .toml or .json, got {args.out}")
     if args.links != 10:
-        info(f"warning: N = {args.links} lies outside the calibration envelope (N = 10)")
+        warn(f"N = {args.links} lies outside the calibration envelope (N = 10)")
     n = args.train_sobol
     if n < 1 or n & (n - 1):
         raise ValueError(f"--train-sobol must be a power of 2, got {n}")
@@ -195,8 +217,8 @@ def run_schedule(args) -> int:
             schedule.save(tmp)
         out["schedule_file"] = str(args.out)
         info(f"wrote {args.out}")
-    for warn in report["at_bounds"]:
-        info(f"warning: {warn}")
+    for sentence in report["at_bounds"]:
+        warn(sentence)
     if args.json:
         emit_json(out)
     else:
