@@ -208,9 +208,16 @@ def test_calibrate_warns_on_gaits_its_fitted_model_runs_at_large_angles(tmp_path
     specs = [GaitSpec("big", "lateral", math.radians(35), **kw),
              GaitSpec("small", "lateral", math.radians(8), role="test", **kw)]
     path = generate_data(specs, n_links=4, samples_per_period=8).to_netcdf(tmp_path / "d.nc")
+    out = tmp_path / "fit.toml"
     main(["calibrate", "--data", str(path), "--json", "--no-identifiability", "--max-iter",
-          "2", "--free", "c_n", "--amplitude-map", "fixed"])
+          "2", "--free", "c_n", "--amplitude-map", "fixed", "--out", str(out)])
     got = json.loads(capsys.readouterr().out)
     (w,) = [w for w in got["warnings"] if w["quantity"] == "link_angle"]
     assert w["message"].startswith("1 of 2 calibration gaits") and "gait big" in w["message"]
     assert w["value"] > 40.0
+    # issue 14 item 4: the fit's default start of the amplitude map is recorded
+    import tomllib
+
+    from snakeocp.calibration.parameterisation import PAPER_AMPLITUDE_MAP
+    settings = tomllib.loads((tmp_path / "fit.toml.settings.toml").read_text())
+    assert settings["amplitude-map-start"] == PAPER_AMPLITUDE_MAP

@@ -12,7 +12,8 @@ from .._json import to_jsonable
 
 __all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "model_params",
            "pick_rad_or_deg", "Progress", "given", "declared_model", "joint_value", "set_progress",
-           "warn", "warn_all", "run_warnings", "collect_warnings", "check_validity"]
+           "warn", "warn_all", "run_warnings", "collect_warnings", "check_validity",
+           "record_resolved"]
 
 #: whether progress bars may be drawn at all (``--no-progress`` turns them off)
 _PROGRESS = {"on": True}
@@ -98,6 +99,22 @@ def check_validity(model, traj=None, *, gait=None, params=None, motion=None,
     if motion is not None:
         return warn_all(validity.check_motion(model, motion, params, what=what))
     return warn_all(validity.check_gait(model, gait, params))
+
+
+def record_resolved(args, **values) -> None:
+    """Record values the command decided for options left unset (keyword: the
+    option's destination, ``power_budget``), so that the settings file written
+    beside the result holds every resolved value and a rerun after a default
+    changes gives the same run (:func:`snakeocp.cli._settings.write_settings`);
+    None values are skipped, options that were given are never replaced.
+
+    Args:
+        args: the parsed command line (``resolved_settings`` is updated).
+        **values: destination -> value.
+    """
+    rec = dict(getattr(args, "resolved_settings", {}))
+    rec.update({k.replace("_", "-"): v for k, v in values.items() if v is not None})
+    args.resolved_settings = rec
 
 
 def run_warnings() -> list[dict]:

@@ -75,8 +75,10 @@ def settings_toml(command: str, settings: dict, argv=None) -> str:
              f"# rerun: snakeocp {command} --config <this file>"]
     if argv is not None:
         lines.append(f"# command line: snakeocp {shlex.join([command, *argv])}")
-    lines.append("# every setting as the run used it; an option left unset and not decided "
-                 "by the run is commented out")
+    lines.append("# every setting as the run used it, defaults and values the run decided "
+                 "included; an option whose absence means none (no file, no current, no "
+                 "bound, the degree form of a value recorded in its own unit) is "
+                 "commented out")
     lines.append(f'command = "{command}"')
     lines.append(f"snakeocp_version = {_toml_value(__version__)}")
     lines.append(f"casadi_version = {_toml_value(casadi.__version__)}")

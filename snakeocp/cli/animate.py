@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 
 from ..params import MODEL_NAMES
-from ._common import Progress, add_json_flag, check_validity, emit_json, info
+from ._common import Progress, add_json_flag, check_validity, emit_json, info, record_resolved
 from ._output import Output, atomic_write
 from .simulate import add_gait_arguments, resolve_run
 
@@ -76,7 +76,7 @@ def _simulate(args, model_name, path=None):
     if args.guidance:
         return _follow(args, model_name, path)
     args.model = model_name
-    model, gait, ctrl, timepts, params, _, _ = resolve_run(args)
+    model, gait, ctrl, timepts, params, _, _ = resolve_run(args, record=not args.both)
     prog = Progress(f"simulate {model.name}", enabled=True)
     traj = simulate(model, gait, ctrl, timepts=timepts, params=params, solver=args.solver,
                     rtol=args.rtol, atol=args.atol, progress=prog, raise_on_failure=False)
@@ -137,11 +137,11 @@ def run(args) -> int:
         from .follow_path import path_argument
         path = path_argument(args.path or "line")
     trajs = [_simulate(args, m, path) for m in models]
-    title = f"scenario {args.scenario}" if args.scenario else ""
     fig, anim = animate(trajs, fps=args.fps, speedup=args.speedup, t_start=args.t_start,
-                        t_end=args.t_end, view=args.view or None, title=title, dpi=args.dpi,
-                        path=path)
+                        t_end=args.t_end, view=args.view or None, dpi=args.dpi, path=path,
+                        title=f"scenario {args.scenario}" if args.scenario else "")
     n = len(anim.frame_times)
+    record_resolved(args, t_start=float(anim.frame_times[0]), t_end=float(anim.frame_times[-1]))
     snaps = []
     step = args.speedup / args.fps            # simulated seconds between two frames
     for ts in args.snapshot or []:

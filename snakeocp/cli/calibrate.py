@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ._common import Progress, add_json_flag, declared_model, emit_json, info, warn, warn_all
+from ._common import (Progress, add_json_flag, declared_model, emit_json, info,
+                      record_resolved, warn, warn_all)
 from ._output import Output, atomic_write
 
 
@@ -125,6 +126,9 @@ def run(args) -> int:
     paper = ControlOrientedParams.paper(data.n_links).coefficients()
     start = {k: v * (args.start_factor if k in free else 1.0) for k, v in paper.items()}
     kstart = args.amplitude_map_start
+    if kstart is None and (args.start_factor == 1.0 or args.amplitude_map == "fixed"):
+        from ..calibration.parameterisation import PAPER_AMPLITUDE_MAP
+        record_resolved(args, amplitude_map_start=PAPER_AMPLITUDE_MAP)   # the fit's default
     if kstart is not None and args.start_factor != 1.0 and args.amplitude_map != "fixed":
         kstart = kstart * args.start_factor
     info(f"fitting {', '.join(free) or 'no coefficients'} "

@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-from ._common import add_json_flag, check_validity, emit_json, given, info, model_params
+from ._common import (add_json_flag, check_validity, emit_json, given, info, model_params,
+                      record_resolved)
 from ._output import Output, atomic_write
 from ._schedule import load_schedule_arg
 
@@ -118,6 +119,7 @@ def run(args) -> int:
     from ..guidance import HeadingController, find_path_orbit
     from ..guidance.design import triple_pole
     from ..guidance.experiments import path_following_setup, run_setup
+    from ..models.layout import REVOLUTE
 
     _check(args)
     path = path_argument(args.path)
@@ -138,6 +140,13 @@ def run(args) -> int:
         else args.natural_frequency, damping=zeta if args.damping is None else args.damping,
         offset_limit=math.radians(args.offset_limit_deg))
     law = replace(setup.law, heading=heading)       # keeps the schedule's offset map
+    record_resolved(args, lookahead=law.lookahead, speed=setup.speed,
+                    sigma=law.integral_gain if law.integral else None,
+                    natural_frequency=wn, damping=zeta,
+                    alpha_deg=math.degrees(setup.scheduled.gait.amplitude
+                                           if setup.scheduled is not None else
+                                           setup.model.joint.equivalent_amplitude(
+                                               setup.gait.amplitude, REVOLUTE)))
     info(f"follow-path {setup.model.name}, {law.name}: Delta = {law.lookahead:.3g} m, "
          f"design speed {setup.speed:.4g} m/s, k_theta = {heading.k_theta:.4g}, "
          f"k_omega = {heading.k_omega:.4g} s"

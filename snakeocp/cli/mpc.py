@@ -6,7 +6,8 @@ from __future__ import annotations
 import math
 import time
 
-from ._common import add_json_flag, check_validity, emit_json, given, info, model_params
+from ._common import (add_json_flag, check_validity, emit_json, given, info, model_params,
+                      record_resolved)
 from ._output import Output, atomic_write
 
 #: the files this command writes (checked before the run, see snakeocp.cli._output)
@@ -93,6 +94,7 @@ def run(args) -> int:
 
     _check(args)
     horizon = RAM2016_GAIT.period if args.horizon is None else args.horizon
+    record_resolved(args, horizon=horizon)
     stages = max(1, int(round(horizon * args.rate)))
     settings = MpcSettings(objective=args.objective, stages=stages, rate=args.rate,
                            nlp_solver=args.nlp_solver, tol=args.tol, max_iter=args.max_iter,

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from ._common import (add_json_flag, check_validity, emit_json, given, info, joint_value,
-                      model_params)
+                      model_params, record_resolved)
 from ._output import Output, atomic_write, check_outputs, partial_path
 
 
@@ -195,6 +195,8 @@ def run(args) -> int:
     model = make_model(args.model, params)
     controller = JointPD(args.kp, args.kd, "acceleration")
     limits = _resolve_limits(args, model, controller, max_amp)
+    record_resolved(args, power_budget=limits["power_budget"],
+                    max_amplitude=limits["max_amplitude"] if max_amp is None else None)
     problem = GaitProblem(
         model, pattern=args.pattern, objective=args.objective, max_amplitude=max_amp,
         max_actuator=args.max_actuator, power_budget=limits["power_budget"], speed=args.speed,

@@ -21,7 +21,8 @@ import math
 
 import numpy as np
 
-from ._common import Progress, add_json_flag, declared_model, emit_json, info, warn_all
+from ._common import (Progress, add_json_flag, declared_model, emit_json, info,
+                      record_resolved, warn_all)
 from ._output import IMAGE_SUFFIXES, Output, atomic_write, check_outputs
 
 #: the files this command writes (checked before the run, see snakeocp.cli._output);
@@ -265,6 +266,7 @@ def run(args) -> int:
     res = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                     connect_timeout=args.connect_timeout, progress=progress)
     ds = res.dataset
+    record_resolved(args, workers=res.workers if args.scheduler is None else None)
     if res.reused:
         info(f"resumed: {res.reused} points were already in {args.out}")
     summary = {"file": str(res.path), "model": spec.model, "n_points": res.n_points,
