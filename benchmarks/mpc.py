@@ -62,7 +62,8 @@ def _fixed_step() -> dict:
 
     from snakeocp.guidance import start_state
     from snakeocp.models import make_model
-    from snakeocp.mpc import MpcSettings, PredictionSolver, gait_vector, initial_plan, transcribe
+    from snakeocp.mpc import (MpcSettings, PredictionSolver, gait_vector, initial_plan,
+                              power_parameters, transcribe)
     from snakeocp.mpc.loop import RAM2016_GAIT
     from snakeocp.params import paper_params
 
@@ -81,7 +82,7 @@ def _fixed_step() -> dict:
         P[lay["p"]] = pred.default_params
         P[lay["gait"]] = gait_vector(RAM2016_GAIT, pred)
         P[lay["weights"]] = s.weights.vector()
-        P[lay["energy_budget"]] = s.power_budget / s.power_scale * s.horizon
+        P[lay["energy_budget"]], P[lay["stage_power"]] = power_parameters(s, s.power_scale)
         w0 = initial_plan(tr, pred, s, x0, P, RAM2016_GAIT)
         solvers[solver] = PredictionSolver(tr, s)
         sols[solver] = sol = solvers[solver].solve(w0, P)

@@ -13,6 +13,7 @@ import pytest
 from snakeocp.guidance import start_state
 from snakeocp.models import make_model
 from snakeocp.mpc import (MpcLimits, MpcSettings, MpcWeights, PredictionSolver, command_map,
+                          power_parameters,
                           gait_vector, initial_plan, run_mpc, state_map, transcribe)
 from snakeocp.mpc.loop import RAM2016_GAIT
 
@@ -97,7 +98,7 @@ def _fixed_step(predictor, solver, stages=8, objective="path", **kw):
     P[lay["path"]] = [0.0, 0.0, 0.0]
     P[lay["gait"]] = gait_vector(RAM2016_GAIT, predictor)
     P[lay["weights"]] = s.weights.vector()
-    P[lay["energy_budget"]] = s.power_budget / s.power_scale * s.horizon
+    P[lay["energy_budget"]], P[lay["stage_power"]] = power_parameters(s, s.power_scale)
     w0 = initial_plan(tr, predictor, s, x0, P, RAM2016_GAIT)
     return tr, PredictionSolver(tr, s).solve(w0, P), s
 
@@ -147,6 +148,32 @@ def test_closed_loop_on_the_control_oriented_plant_turns_towards_the_path(predic
         assert key in summary
 
 
+def test_waypoint_path_switches_segments_on_the_circle_of_acceptance(predictor):
+    """A waypoint path: the loop follows the first segment until the CM enters
+    the circle of acceptance of its end, then the next one; the cross-track error
+    is measured to the segment active at each sample (negative control: to the
+    first segment's line it is large at the end)."""
+    from snakeocp.guidance import Path
+
+    path = Path(((0.0, 0.0), (1.5, 0.0), (5.0, 1.5)), acceptance_radius=0.6)
+    s = MpcSettings(nlp_solver="rti", compile=False, power_budget=5.0)
+    res = run_mpc(predictor, predictor, s, t_final=20.0, path=path,
+                  start_position=(0.0, 0.0), start_heading=0.0)
+    summary = res.summary()
+    assert res.success and summary["failures"] == 0
+    assert summary["waypoints_reached"] == 2 and summary["waypoints_total"] == 2
+    pos = res.trajectory.cm_position
+    k_switch = int(np.flatnonzero(np.hypot(pos[:, 0] - 1.5, pos[:, 1]) < 0.6)[0])
+    # before the switch: the error to the x axis; after it: to the second segment
+    np.testing.assert_allclose(res.cross_track_error[:k_switch], pos[:k_switch, 1], atol=1e-12)
+    after = slice(k_switch + 5, None)
+    np.testing.assert_allclose(res.cross_track_error[after],
+                               path.cross_track_error(pos[after], 1), atol=1e-12)
+    # past the last waypoint it follows the last segment's line on
+    assert pos[-1, 0] > 5.5 and abs(res.cross_track_error[-1]) < 0.1
+    assert abs(path.cross_track_error(pos[-1:], 0)[0]) > 1.5
+
+
 def test_failed_solves_fall_back_to_the_shifted_plan(predictor):
     """IPOPT with one iteration cannot converge: every step falls back, each is
     counted, and the plant still gets a control at every step."""
@@ -189,7 +216,8 @@ def test_command_json_and_trajectory(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, word", [(["--rate", "-1"], "--rate"),
-                                        (["--horizon", "0"], "--horizon")])
+                                        (["--horizon", "0"], "--horizon"),
+                                        (["--path", "no-such-path.toml"], "no-such-path")])
 def test_command_rejects_bad_input(argv, word, capsys):
     from snakeocp.cli import main
 
@@ -220,9 +248,9 @@ def test_path_following_on_the_complex_plant_converges_before_200s(path_runs):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: MPC 0.479 W over 300 s against ILOS 0.367 W "
-                   "(the power map fitted on one gait does not bound the plant's power)")
 def test_path_following_uses_no_more_power_than_ilos(path_runs):
+    """Issue 16: no more mean plant power over the run than ILOS with the same gait
+    (the budget is the gait's plant power, held over the run from its start)."""
     mpc, ilos = path_runs
     assert mpc.summary()["mean_power"] <= ilos["mean_power"]
 

@@ -40,6 +40,10 @@ def register(sub) -> None:
     p.add_argument("--objective", choices=["path", "speed"], default="path",
                    help="'path': cross-track and heading to the x axis; 'speed': maximise the "
                         "mean forward velocity under a mean power budget (default path)")
+    p.add_argument("--path", default="line", metavar="line|FILE.toml",
+                   help="path objective: 'line' (the x axis, default) or a TOML file with "
+                        "'waypoints = [[x, y], ...]' (and 'acceptance_radius'), followed "
+                        "segment by segment with circle-of-acceptance switching")
     p.add_argument("--horizon", type=float,
                    help="prediction horizon [s] (default one gait period, 3 s at 120 deg/s)")
     p.add_argument("--rate", type=float, default=10.0, help="control rate [Hz] (default 10)")
@@ -88,11 +92,13 @@ def run(args) -> int:
     Args:
         args: the parsed (and configuration-resolved) command-line arguments.
     """
+    from ..guidance import Path, load_path
     from ..models import make_model
     from ..mpc import RAM2016_GAIT, MpcSettings, run_mpc
     from ..params import paper_params
 
     _check(args)
+    path = Path.straight() if args.path == "line" else load_path(args.path)
     horizon = RAM2016_GAIT.period if args.horizon is None else args.horizon
     record_resolved(args, horizon=horizon)
     stages = max(1, int(round(horizon * args.rate)))
@@ -109,12 +115,13 @@ def run(args) -> int:
     res = run_mpc(plant, pred, settings, t_final=args.t_final,
                   plant_params=plant.default_params, predictor_params=pred.default_params,
                   start_position=tuple(args.start_position),
-                  start_heading=math.radians(args.start_heading_deg), raise_on_failure=False)
+                  start_heading=math.radians(args.start_heading_deg), path=path,
+                  raise_on_failure=False)
     _check_validity(plant, pred, res.trajectory, scheduled=schedule is not None)
     out = res.summary()
     out.update(plant=plant.name, objective=args.objective, nlp_solver=args.nlp_solver,
                horizon=settings.stages / settings.rate, stages=settings.stages,
-               rate=settings.rate, current=list(current),
+               rate=settings.rate, current=list(current), path=path.to_dict(),
                start_position=list(args.start_position),
                start_heading_deg=args.start_heading_deg,
                settings=res.settings.to_dict(), wall_time=time.perf_counter() - t0)

@@ -17,10 +17,12 @@ from .loop import RAM2016_GAIT, MpcError, MpcResult, initial_plan, plant_step_in
 from .power import PowerMap, power_map
 from .problem import NLP_SOLVERS, OBJECTIVES, MpcLimits, MpcSettings, MpcWeights
 from .solvers import PredictionSolver, StepSolution
-from .transcription import Transcription, gait_vector, parameter_layout, stage_dynamics, transcribe
+from .transcription import (Transcription, gait_vector, parameter_layout, power_parameters,
+                            stage_dynamics, transcribe)
 
 __all__ = ["MpcSettings", "MpcLimits", "MpcWeights", "OBJECTIVES", "NLP_SOLVERS",
            "Transcription", "transcribe", "parameter_layout", "stage_dynamics", "gait_vector",
+           "power_parameters",
            "PredictionSolver", "StepSolution", "state_map", "command_map", "run_mpc",
            "MpcResult", "MpcError", "initial_plan", "plant_step_integrator", "RAM2016_GAIT",
            "power_map", "PowerMap",

@@ -43,14 +43,15 @@ def path_scenario(settings: MpcSettings | None = None, *, plant: str = "complex"
     """MPC path following of the x axis from the RAM 2016 start under ``current``.
 
     Args:
-        settings: the controller (default :class:`MpcSettings` with the path objective).
+        settings: the controller (default :class:`MpcSettings` with the path objective
+            and the real-time iteration, the command's default solver).
         plant: the plant's model name.
         t_final: run length [s].
         current: ``(V_x, V_y)`` [m/s].
         **kwargs: passed to :func:`run_mpc`.
     """
     model, pred = mpc_models(plant, current)
-    return run_mpc(model, pred, settings or MpcSettings(), t_final=t_final,
+    return run_mpc(model, pred, settings or MpcSettings(nlp_solver="rti"), t_final=t_final,
                    raise_on_failure=False, **kwargs)
 
 
@@ -80,11 +81,13 @@ def speed_scenario(settings: MpcSettings | None = None, *, plant: str = "complex
     """Economic MPC (speed objective) in still water from the RAM 2016 start.
 
     Args:
-        settings: the controller (default: the speed objective, 0.195 W).
+        settings: the controller (default: the speed objective, 0.195 W, the
+            real-time iteration).
         plant: the plant's model name.
         t_final: run length [s].
         **kwargs: passed to :func:`run_mpc`.
     """
     model, pred = mpc_models(plant, (0.0, 0.0))
-    return run_mpc(model, pred, settings or MpcSettings(objective="speed"), t_final=t_final,
+    return run_mpc(model, pred, settings or MpcSettings(objective="speed", nlp_solver="rti"),
+                   t_final=t_final,
                    raise_on_failure=False, **kwargs)

@@ -37,7 +37,7 @@ from .power import power_map
 from .problem import SPEED_POWER_BUDGET, MpcSettings
 from .result import MpcResult
 from .solvers import PredictionSolver, StepSolution
-from .transcription import Transcription, gait_vector, transcribe
+from .transcription import Transcription, gait_vector, power_parameters, transcribe
 
 __all__ = ["MpcResult", "MpcError", "run_mpc", "plant_step_integrator", "initial_plan"]
 
@@ -163,8 +163,11 @@ def run_mpc(plant: Model, predictor: Model, settings: MpcSettings, *, t_final: f
             ``start_position`` with ``start_heading``).
         start_position: CM position at t = 0 [m].
         start_heading: heading at t = 0 [rad].
-        path: a straight :class:`~snakeocp.guidance.Path` for the path objective
-            (default the x axis); its first segment is followed.
+        path: the :class:`~snakeocp.guidance.Path` of the path objective (default
+            the x axis): a straight line, or waypoints whose segments are followed
+            in turn, switching to the next when the CM enters the circle of
+            acceptance of the segment's end (the last segment's line is followed
+            on after the last waypoint).
         gait: the gait whose shape the path objective keeps (and that seeds the
             first plan), revolute-equivalent.
         samples: plant output points per control step.
@@ -187,7 +190,7 @@ def run_mpc(plant: Model, predictor: Model, settings: MpcSettings, *, t_final: f
                  path, gait, samples)
     status, message = loop.run(x, int(round(t_final / settings.dt)), t_final, progress)
     result = _result(plant, pp, np.array(loop.ts), np.array(loop.xs), np.array(loop.cmds),
-                     samples, path, settings, gait, loop.steps, status, message)
+                     samples, path, settings, gait, loop, status, message)
     return check_result(result, raise_on_failure, MpcError)
 
 
@@ -208,11 +211,14 @@ class _Loop:
         P[lay["path"]] = path.segment_parameters(0)
         P[lay["gait"]] = gait_vector(gait, predictor)
         P[lay["weights"]] = settings.weights.vector()
-        P[lay["energy_budget"]] = settings.power_budget / settings.power_scale * settings.horizon
+        P[lay["energy_budget"]], P[lay["stage_power"]] = power_parameters(
+            settings, settings.power_scale)
         self.ts, self.xs, self.cmds = [0.0], [], []
         self.steps = {k: [] for k in ("step_times", "wall", "cpu", "iters", "solved")}
         self.plan, self.lam = None, None
         self.path, self.e_int = path, 0.0
+        self.segment, self.reached = 0, 0          # active segment, waypoints reached
+        self.segments: list[int] = []              # the active segment of each step
         self.i_pos = plant.planar.position
         self.power_scale = settings.power_scale
         self.window = max(1, int(round(gait.period / settings.dt)))
@@ -220,6 +226,7 @@ class _Loop:
         self.k = REVOLUTE.equivalent_amplitude(1.0, predictor.joint) / \
             REVOLUTE.equivalent_amplitude(1.0, plant.joint)
         self.scales: list[float] = []
+        self.spent: list[float] = []
 
     def _adapt_power_map(self, X, ubar) -> None:
         """Re-fit ``c`` from the plant's power and joint speeds of the last period."""
@@ -236,25 +243,41 @@ class _Loop:
                 and s_sum > 1e-12 and p_sum > 0:
             self.power_scale = float(np.clip(p_sum / s_sum, s.power_scale / 10,
                                              s.power_scale * 10))
-        # the budget over the past period and the horizon together: what the plant
-        # spent in the past period is taken from the horizon's share, so no plan can
-        # spend now what it promises to save later (docs/mpc.md)
-        past = len(self.energy_log) * s.dt
-        spent = p_sum * s.dt
-        left = s.power_budget * (past + s.horizon) - spent
-        self.P[self.lay["energy_budget"]] = max(left, 0.05 * s.power_budget * s.horizon) \
-            / self.power_scale
+        # the budget over the past and the horizon together: what the plant spent
+        # since the start (or over the last ``power_window`` seconds) is taken from
+        # the horizon's share, so no plan can spend now what it promises to save
+        # later, and the run's mean power keeps the budget (docs/mpc.md)
+        self.spent.append(power * s.dt)
+        if s.power_window is not None:
+            self.spent = self.spent[-max(1, int(round(s.power_window / s.dt))):]
+        past = len(self.spent) * s.dt
+        left = s.power_budget * (past + s.horizon) - sum(self.spent)
+        self.P[self.lay["energy_budget"]], self.P[self.lay["stage_power"]] = power_parameters(
+            s, self.power_scale, max(left, 0.05 * s.power_budget * s.horizon))
         self.scales.append(self.power_scale)
+
+    def _switch_segment(self, x) -> None:
+        """Circle-of-acceptance switching (as :mod:`snakeocp.guidance`): when the CM
+        is within ``acceptance_radius`` of the active segment's end, that waypoint
+        is reached and the next segment becomes active (the integral restarts)."""
+        path, pos = self.path, x[self.i_pos:self.i_pos + 2]
+        while (path.switches(self.segment) and self.reached <= self.segment
+               and path.distance_to_next(pos, self.segment) < path.acceptance_radius):
+            self.reached = self.segment + 1
+            if self.segment + 1 < path.n_segments:
+                self.segment += 1
+                self.e_int = 0.0
+        self.P[self.lay["path"]] = path.segment_parameters(self.segment)
 
     def _integral_action(self, x) -> None:
         """Move the followed line by ``-k_i int e dt`` (measured e, anti-windup)."""
         s = self.settings
         if s.objective != "path" or s.integral_gain == 0:
             return
-        e = float(self.path.cross_track_error(x[self.i_pos:self.i_pos + 2], 0)[0])
+        e = float(self.path.cross_track_error(x[self.i_pos:self.i_pos + 2], self.segment)[0])
         bound = s.integral_limit / s.integral_gain
         self.e_int = float(np.clip(self.e_int + s.dt * e, -bound, bound))
-        xk, yk, gamma = self.path.segment_parameters(0)
+        xk, yk, gamma = self.path.segment_parameters(self.segment)
         shift = -s.integral_gain * self.e_int
         self.P[self.lay["path"]] = [xk - shift * np.sin(gamma), yk + shift * np.cos(gamma),
                                     gamma]
@@ -262,8 +285,11 @@ class _Loop:
     def control(self, x, tk: float) -> np.ndarray:
         """Solve at ``(tk, x)`` and return the commanded accelerations (plant unit)."""
         tr, lay, P = self.tr, self.lay, self.P
-        if tk > 0:
-            self._integral_action(x)
+        if self.settings.objective == "path":
+            self._switch_segment(x)
+            if tk > 0:
+                self._integral_action(x)
+        self.segments.append(self.segment)
         P[lay["x_init"]] = np.array(self.estimate(x)).ravel()
         P[lay["t0"]] = tk
         if self.plan is None:
@@ -305,7 +331,8 @@ class _Loop:
         return Status.SUCCESS, ""
 
 
-def _result(plant, pp, t, X, cmds, samples, path, settings, gait, steps, status, message):
+def _result(plant, pp, t, X, cmds, samples, path, settings, gait, loop, status, message):
+    steps = loop.steps
     K = t.size
     n = plant.n_links
     # the command acting on each sample's interval (the first sample takes the first)
@@ -320,10 +347,16 @@ def _result(plant, pp, t, X, cmds, samples, path, settings, gait, steps, status,
         settings={"controller": "mpc", "mpc": settings.to_dict(), "model": plant.name,
                   "options": plant.options},
         status=status, message=message)
-    e = (path.cross_track_error(traj.cm_position, 0) if settings.objective == "path"
-         else np.zeros(K))
+    # the active segment at each sample (that of the step the sample ends)
+    seg = np.concatenate([[0], np.repeat(np.asarray(loop.segments, int), samples)])[:K]
+    e = np.zeros(K)
+    if settings.objective == "path":
+        for k in np.unique(seg):
+            e[seg == k] = path.cross_track_error(traj.cm_position[seg == k], int(k))
     return MpcResult(traj, settings, np.array(steps["step_times"]), np.array(steps["wall"]),
                      np.array(steps["cpu"]), np.array(steps["iters"]),
                      np.array(steps["solved"], dtype=bool), np.asarray(cmds).reshape(-1, n - 1),
-                     e, gait.period, {"path": path.to_dict(), "gait": gait.to_dict()},
+                     e, gait.period, {"path": path.to_dict(), "gait": gait.to_dict(),
+                      "waypoints_reached": loop.reached,
+                      "waypoints_total": path.n_segments if not path.line else 0},
                      status, message)

@@ -174,6 +174,14 @@ class MpcSettings:
             (``c = sum P / sum |k phi'|^2``, held within a factor 10 of the fitted
             start value): the map fitted on one gait does not hold for the motions
             MPC makes (docs/mpc.md).
+        power_peak: the power at every node of the plan is at most ``power_peak``
+            times the budget (through the power map): without it a plan spent
+            now what it promised to save at the end of the horizon, and the next
+            plan did the same (docs/mpc.md).
+        power_window: the budget holds for the mean power over the last
+            ``power_window`` seconds and the horizon together [s]; None: over the
+            whole run from its start (the run's mean power keeps the budget, the
+            start's transient included).
         integral_gain: ``k_i`` [1/s] of the path objective's integral action
             (offset-free tracking under model mismatch): the line the plan follows is
             moved across the path by ``-k_i * int e dt`` of the *measured* cross-track
@@ -198,6 +206,8 @@ class MpcSettings:
     power_scale: float | None = None
     periodic_terminal: bool = True
     adaptive_power_map: bool = True
+    power_peak: float = 1.5
+    power_window: float | None = None
     integral_gain: float = 0.02
     integral_limit: float = 0.5
     compile: bool = True
@@ -222,6 +232,9 @@ class MpcSettings:
         _positive("integral_limit", self.integral_limit, "m")
         if not 0 < self.tol < 1:
             raise ValueError(f"tol must be in (0, 1), got {self.tol!r}")
+        _positive("power_peak", self.power_peak, "")
+        if self.power_window is not None:
+            _positive("power_window", self.power_window, "s")
         if self.power_budget is not None:
             _positive("power_budget", self.power_budget, "W")
         if self.power_scale is not None:
@@ -247,4 +260,5 @@ class MpcSettings:
                 "power_scale": self.power_scale,
                 "periodic_terminal": self.periodic_terminal,
                 "adaptive_power_map": self.adaptive_power_map,
+                "power_peak": self.power_peak, "power_window": self.power_window,
                 "integral_gain": self.integral_gain, "integral_limit": self.integral_limit}

@@ -106,7 +106,9 @@ class MpcResult:
                         "max_cross_track_after_convergence":
                             float(np.max(np.abs(mean[after]))) if after.any() else None,
                         "mean_power_until_convergence":
-                            traj.mean_power((0.0, tc)) if tc else None})
+                            traj.mean_power((0.0, tc)) if tc else None,
+                        "waypoints_reached": self.info.get("waypoints_reached", 0),
+                        "waypoints_total": self.info.get("waypoints_total", 0)})
         return out
 
     def columns(self) -> dict:

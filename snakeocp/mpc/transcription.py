@@ -43,19 +43,37 @@ def parameter_layout(model: Model) -> dict[str, slice]:
     ``x_init`` (n_x), ``p`` (the model's coefficients), ``t0`` [s], ``path``
     ``[x_k, y_k, gamma]``, ``gait`` ``[alpha, omega, beta, w_1 .. w_{N-1}]``
     (alpha in the model's joint unit), ``weights`` (:meth:`MpcWeights.vector`),
-    ``energy_budget`` (the bound on ``E_K``: power budget / power_scale * horizon).
+    ``energy_budget`` (the bound on ``E_K``: power budget / power_scale * horizon),
+    ``stage_power`` (the bound on ``|phi'|^2`` at every node ``k >= 1``:
+    ``power_peak`` * power budget / power_scale), see :func:`power_parameters`.
 
     Args:
         model: the prediction model.
     """
     sizes = [("x_init", model.n_x), ("p", model.n_p), ("t0", 1), ("path", 3),
-             ("gait", 3 + model.n_u), ("weights", 8), ("energy_budget", 1)]
+             ("gait", 3 + model.n_u), ("weights", 8), ("energy_budget", 1),
+             ("stage_power", 1)]
     out, i = {}, 0
     for name, n in sizes:
         out[name] = slice(i, i + n)
         i += n
     out["size"] = slice(0, i)
     return out
+
+
+def power_parameters(settings: MpcSettings, power_scale: float,
+                     energy: float | None = None) -> tuple[float, float]:
+    """``(energy_budget, stage_power)`` of the parameter vector.
+
+    Args:
+        settings: the controller (``power_budget``, ``power_peak``, horizon).
+        power_scale: the power map ``c`` [W s^2/m^2] in force.
+        energy: the plant energy [J] the horizon may spend (None: budget * horizon).
+    """
+    if energy is None:
+        energy = settings.power_budget * settings.horizon
+    return (energy / power_scale,
+            settings.power_peak * settings.power_budget / power_scale)
 
 
 def stage_dynamics(model: Model, dt: float, substeps: int) -> ca.Function:
@@ -238,6 +256,7 @@ def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
     p = P[lay["p"]]
     t0 = P[lay["t0"]]
     w_term = P[lay["weights"]][5]
+    S_joint = ca.DM(model.joint_selector)
 
     Zs = [ca.MX.sym(f"z{k}", nz) for k in range(K + 1)]
     As = [ca.MX.sym(f"a{k}", na) for k in range(K)]
@@ -250,11 +269,18 @@ def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
         if k == 0:
             g.append(Zs[0] - ca.vertcat(P[lay["x_init"]], 0))
             eq += [True] * nz
+        else:       # no front-loading: the power at every node (the first is measured)
+            g.append(ca.sumsqr(S_joint @ Zs[k][model.n_q:nx]) - P[lay["stage_power"]])
+            eq.append(False)
         cost += L(Zs[k][:nx], As[k], t0 + k * dt, P) * dt
     w.append(Zs[K])
-    lbg = [0.0] * len(eq)
+    lbg = [0.0 if e else -np.inf for e in eq]
     ubg = [0.0] * len(eq)
     zK = Zs[K]
+    g.append(ca.sumsqr(S_joint @ zK[model.n_q:nx]) - P[lay["stage_power"]])
+    eq.append(False)
+    lbg.append(-np.inf)
+    ubg.append(0.0)
     # the power budget over the horizon, through the power map
     g.append(zK[nx] - P[lay["energy_budget"]])
     eq.append(False)
