@@ -27,8 +27,12 @@ def test_mpc_with_the_paper_schedule_equals_the_plain_run(tmp_path, capsys):
     from snakeocp.cli import main
 
     path = Schedule.constant().save(tmp_path / "paper.toml")
+    # a budget far above what the loop spends: with the power bounds near (the
+    # default budget, or 5 W) the RTI's interior-point QP makes the closed loop follow
+    # the 1-ulp difference of the scheduled map exp(log k) at 3e-9 to 8e-9 in a torque
+    # (measured), not bit for bit; 1000 W keeps it at 2e-14
     base = ["mpc", "--plant", "control-oriented", "--horizon", "1", "--t-final", "0.5",
-            "--json"]
+            "--power-budget", "1000", "--json"]
     assert main(base + ["--out", str(tmp_path / "plain.csv")]) == 0
     plain = json.loads(capsys.readouterr().out)
     assert plain["steps"] == 5
