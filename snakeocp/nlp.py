@@ -13,7 +13,8 @@ with IPOPT through ``casadi.nlpsol``. What they share lives here:
   adaptive barrier, ``tol = 1e-10``; the gait OCP's monotone barrier with a small
   ``mu_init`` and MUMPS with METIS ordering);
 * :class:`IterateRecorder`: an iteration callback that remembers the best
-  feasible iterate, the least-violation iterate and the last one;
+  feasible iterate, the least-violation iterate and the last one (and passes
+  each to :func:`snakeocp.progress.iteration_progress`'s reporter);
 * the kept-iterate rule (:class:`Kept`): on success the solution; otherwise the
   lowest objective among the iterates that meet the constraints to
   ``NlpOptions.feasible_tol``, else the one with the smallest violation, else
@@ -49,6 +50,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .progress import report_iteration
 from .status import Status
 
 __all__ = ["IPOPT_WORDS", "IterateRecorder", "Kept", "NlpOptions", "NlpOutcome",
@@ -231,9 +233,7 @@ class IterateRecorder(ca.Callback):
         self.ubg = np.zeros(ng) if ubg is None else _vector(ubg, ng)
         self.lbx = None if lbx is None else _vector(lbx, nx)
         self.ubx = None if ubx is None else _vector(ubx, nx)
-        self.best = None
-        self.least_violation = None
-        self.last = None
+        self.best = self.least_violation = self.last = None
         self.count = 0
         self.construct(name, {})
 
@@ -305,6 +305,7 @@ class IterateRecorder(ca.Callback):
             self.best = (f, x.copy())
         if self.least_violation is None or viol < self.least_violation[0]:
             self.least_violation = (viol, f, x.copy())
+        report_iteration(self.count - 1, f, viol)         # snakeocp.progress, if asked
         return [0]
 
 

@@ -380,7 +380,8 @@ def test_no_import_cycles():
 #: by the first part of its path, e.g. ``ocp/solve`` by ``ocp``)
 LAYERS = {
     "foundation": ("_json", "status", "params", "kinematics", "batch", "compiled",
-                   "trajectory", "geometry", "metrics", "units", "_repr", "validity"),
+                   "trajectory", "geometry", "metrics", "units", "_repr", "validity",
+                   "progress"),
     "models": ("__init__", "models", "coefficients", "control_systems"),
     "gaits and controllers": ("gaits",),
     "closed loop": ("closedloop",),

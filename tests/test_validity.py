@@ -211,7 +211,9 @@ def test_calibrate_warns_on_gaits_its_fitted_model_runs_at_large_angles(tmp_path
     out = tmp_path / "fit.toml"
     main(["calibrate", "--data", str(path), "--json", "--no-identifiability", "--max-iter",
           "2", "--free", "c_n", "--amplitude-map", "fixed", "--out", str(out)])
-    got = json.loads(capsys.readouterr().out)
+    cap = capsys.readouterr()
+    got = json.loads(cap.out)
+    assert "calibrate: IPOPT iteration 0: objective" in cap.err       # issue 14 item 11
     (w,) = [w for w in got["warnings"] if w["quantity"] == "link_angle"]
     assert w["message"].startswith("1 of 2 calibration gaits") and "gait big" in w["message"]
     assert w["value"] > 40.0

@@ -13,7 +13,7 @@ from .._json import to_jsonable
 __all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "model_params",
            "pick_rad_or_deg", "Progress", "given", "declared_model", "joint_value", "set_progress",
            "warn", "warn_all", "run_warnings", "collect_warnings", "check_validity",
-           "record_resolved"]
+           "record_resolved", "IterationLog"]
 
 #: whether progress bars may be drawn at all (``--no-progress`` turns them off)
 _PROGRESS = {"on": True}
@@ -228,10 +228,34 @@ def pick_rad_or_deg(deg, rad, default, *,
     return math.radians(deg) if deg is not None else rad if rad is not None else default
 
 
+class IterationLog:
+    """IPOPT's progress as lines on stderr (a log, not a bar: also when stderr is a
+    file), for :func:`snakeocp.progress.iteration_progress`: the start, then at
+    most one line every ``every`` seconds, ``LABEL: IPOPT iteration K: objective
+    F, constraint violation V``; nothing with ``--no-progress``.
+
+    Args:
+        label: what is being solved.
+        every: the least time between two lines [s].
+    """
+
+    def __init__(self, label: str, every: float = 2.0):
+        import time
+        self.label, self.every, self._time, self._last = label, float(every), time, None
+
+    def __call__(self, iteration: int, objective: float, violation: float) -> None:
+        now = self._time.perf_counter()
+        if not _PROGRESS["on"] or (self._last is not None and now - self._last < self.every):
+            return
+        self._last = now
+        info(f"{self.label}: IPOPT iteration {iteration}: objective {objective:.6e}, "
+             f"constraint violation {violation:.2e}")
+
+
 class Progress:
-    """A one-line progress indicator on stderr with an estimate of the time left, drawn
-    only when stderr is a terminal (a log or a pipe gets no bar fragments) and
-    ``--no-progress`` was not given.
+    """A progress bar on stderr (tqdm) with the time elapsed and left, drawn only
+    when stderr is a terminal (a log or a pipe gets no bar fragments) and
+    ``--no-progress`` was not given. Called as ``progress(done, total)``.
 
     Args:
         label: what is progressing.
@@ -239,20 +263,27 @@ class Progress:
     """
 
     def __init__(self, label: str, enabled: bool = True):
-        import time
         isatty = getattr(sys.stderr, "isatty", None)
-        enabled = bool(enabled and _PROGRESS["on"] and isatty is not None and isatty())
-        self.label, self.enabled, self._t0, self._time = label, enabled, time.perf_counter(), time
+        self.label = label
+        self.enabled = bool(enabled and _PROGRESS["on"] and isatty is not None and isatty())
+        self._bar = None
 
     def __call__(self, done: float, total: float) -> None:
         if not self.enabled or total <= 0:
             return
-        frac = min(max(done / total, 0.0), 1.0)
-        elapsed = self._time.perf_counter() - self._t0
-        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  "
-                         f"elapsed {elapsed:6.1f} s  left {eta:6.1f} s")
-        if frac >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        if self._bar is None:
+            from tqdm import tqdm
+            self._bar = tqdm(total=float(total), desc=self.label, file=sys.stderr,
+                             leave=True, dynamic_ncols=True,
+                             bar_format="{desc} {percentage:5.1f}%|{bar}| "
+                                        "elapsed {elapsed}, left {remaining}")
+        self._bar.n = min(max(float(done), 0.0), float(total))
+        self._bar.refresh()
+        if done >= total:
+            self.close()
+
+    def close(self) -> None:
+        """End the bar (a finished bar ends itself)."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ._common import (Progress, add_json_flag, declared_model, emit_json, info,
+from ._common import (IterationLog, Progress, add_json_flag, declared_model, emit_json, info,
                       record_resolved, warn, warn_all)
 from ._output import Output, atomic_write
 
@@ -99,10 +99,11 @@ def run(args) -> int:
     """
     if args.schedule:
         return run_schedule(args)
-    from ..calibration import CalibrationData, check_coefficients, fit, gait_set, generate_data
+    from ..calibration import check_coefficients, fit
     from ..calibration.report import calibration_report
     from ..coefficients import save_coefficient_file
     from ..params import ControlOrientedParams
+    from ..progress import iteration_progress
 
     free = tuple(s.strip() for s in args.free.split(",") if s.strip())
     check_coefficients(free, dict(args.fix))           # before minutes of data generation
@@ -110,19 +111,7 @@ def run(args) -> int:
         raise ValueError(f"--start-factor must be > 0, got {args.start_factor}")
     if args.out and Path(args.out).suffix.lower() not in (".toml", ".json"):
         raise ValueError(f"--out must end in .toml or .json, got {args.out}")
-    if args.data and Path(args.data).exists():
-        data = CalibrationData.from_netcdf(args.data)
-        info(f"read {len(data.runs)} runs from {args.data}")
-    else:
-        specs = gait_set(args.gait_set)
-        prog = Progress("simulate complex model", enabled=True)
-        data = generate_data(specs, n_links=args.links,
-                             samples_per_period=args.samples_per_period,
-                             progress=lambda i, n, name: prog(i, n))
-        if args.data:
-            with atomic_write(args.data) as tmp:
-                data.to_netcdf(tmp)
-            info(f"wrote {args.data}")
+    data = _data(args)
     paper = ControlOrientedParams.paper(data.n_links).coefficients()
     start = {k: v * (args.start_factor if k in free else 1.0) for k, v in paper.items()}
     kstart = args.amplitude_map_start
@@ -133,12 +122,13 @@ def run(args) -> int:
         kstart = kstart * args.start_factor
     info(f"fitting {', '.join(free) or 'no coefficients'} "
          f"(amplitude map: {args.amplitude_map}) to {len(data.train)} training gaits")
-    result = fit(data, free=free, start=start, fixed=dict(args.fix) or None,
-                 amplitude_map=args.amplitude_map, amplitude_map_start=kstart,
-                 amplitude_power=args.amplitude_power,
-                 filter=args.filter, substeps=args.substeps, max_iter=args.max_iter,
-                 hessian=args.hessian, bound_factor=args.bound_factor,
-                 verbose=args.verbose and not args.json, raise_on_failure=False)
+    with iteration_progress(IterationLog("calibrate")):
+        result = fit(data, free=free, start=start, fixed=dict(args.fix) or None,
+                     amplitude_map=args.amplitude_map, amplitude_map_start=kstart,
+                     amplitude_power=args.amplitude_power,
+                     filter=args.filter, substeps=args.substeps, max_iter=args.max_iter,
+                     hessian=args.hessian, bound_factor=args.bound_factor,
+                     verbose=args.verbose and not args.json, raise_on_failure=False)
     info(f"{result.message} ({result.wall_time:.1f} s)")
     if result.at_bound:
         warn(f"{', '.join(result.at_bound)} ended on the bound "
@@ -171,6 +161,26 @@ def run(args) -> int:
                          f"{s['max_abs_velocity_error_percent']:.2f} %, max orientation RMS "
                          f"{s['max_orientation_rms_deg']:.2f} deg")
     return 0 if result.success else 1
+
+
+def _data(args):
+    """The reference runs: read from ``--data`` if that file exists, else generated
+    (and written to ``--data`` when given)."""
+    from ..calibration import CalibrationData, gait_set, generate_data
+
+    if args.data and Path(args.data).exists():
+        data = CalibrationData.from_netcdf(args.data)
+        info(f"read {len(data.runs)} runs from {args.data}")
+        return data
+    prog = Progress("simulate complex model", enabled=True)
+    data = generate_data(gait_set(args.gait_set), n_links=args.links,
+                         samples_per_period=args.samples_per_period,
+                         progress=lambda i, n, name: prog(i, n))
+    if args.data:
+        with atomic_write(args.data) as tmp:
+            data.to_netcdf(tmp)
+        info(f"wrote {args.data}")
+    return data
 
 
 def _check_validity(result, data) -> None:

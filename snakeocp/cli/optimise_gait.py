@@ -6,8 +6,8 @@ import json
 import math
 from pathlib import Path
 
-from ._common import (add_json_flag, check_validity, emit_json, given, info, joint_value,
-                      model_params, record_resolved)
+from ._common import (IterationLog, add_json_flag, check_validity, emit_json, given, info,
+                      joint_value, model_params, record_resolved)
 from ._output import Output, atomic_write, check_outputs, partial_path
 
 
@@ -182,6 +182,7 @@ def run(args) -> int:
     from ..gaits import JointPD
     from ..models import make_model
     from ..ocp import DirectCollocation, GaitProblem, SolverOptions, solve_gait
+    from ..progress import iteration_progress
     from ..status import watch_interrupts
 
     if args.pattern == "free" and args.out is None:     # the default file, checked too
@@ -208,7 +209,7 @@ def run(args) -> int:
          f"{args.objective}, {transcription.intervals} intervals of degree "
          f"{transcription.degree} ({transcription.scheme})")
     info(_describe_limits(limits))
-    with watch_interrupts() as interrupt:      # IPOPT reports Ctrl-C as an exception
+    with watch_interrupts() as interrupt, iteration_progress(IterationLog("optimise-gait")):
         sol = solve_gait(problem, transcription, options,
                          resimulate_solution=not args.no_resimulate, raise_on_failure=False)
     summary = sol.to_dict()

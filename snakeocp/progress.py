@@ -1,0 +1,52 @@
+"""Reports of a solver's iterations while it runs, for a person watching.
+
+A long IPOPT solve (a gait optimisation, a calibration) is minutes of silence
+unless something reports its iterations. :func:`iteration_progress` sets, for
+the code inside its block (this thread and context only), a callable that
+every IPOPT solve of the package (:func:`snakeocp.nlp.solve_nlp`) calls after
+each iteration with ``(iteration, objective, constraint_violation)``;
+:func:`report_iteration` is what the solver's iteration callback calls. Outside
+such a block nothing is reported and nothing is printed::
+
+    with iteration_progress(lambda k, f, v: print(k, f, v, file=sys.stderr)):
+        sol = solve_gait(problem)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+from typing import Callable
+
+__all__ = ["iteration_progress", "report_iteration"]
+
+_REPORT: contextvars.ContextVar = contextvars.ContextVar("snakeocp_iteration_report",
+                                                         default=None)
+
+
+@contextlib.contextmanager
+def iteration_progress(report: Callable[[int, float, float], None] | None):
+    """Report every solver iteration inside the block to ``report``.
+
+    Args:
+        report: called as ``report(iteration, objective, constraint_violation)``;
+            None reports nothing.
+    """
+    token = _REPORT.set(report)
+    try:
+        yield
+    finally:
+        _REPORT.reset(token)
+
+
+def report_iteration(iteration: int, objective: float, violation: float) -> None:
+    """Pass one iteration to the reporter of :func:`iteration_progress`, if any.
+
+    Args:
+        iteration: the iteration number (0: the start).
+        objective: the objective at the iterate.
+        violation: its largest constraint violation.
+    """
+    report = _REPORT.get()
+    if report is not None:
+        report(int(iteration), float(objective), float(violation))
