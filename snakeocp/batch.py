@@ -116,9 +116,32 @@ class _Batched:
         mapped = self._maps.get(k)
         if mapped is None:                   # building a map costs ~10 ms: once per k
             mapped = self._maps[k] = self.f.map(k)
+        if all(mapped.sparsity_out(j).is_dense() for j in range(mapped.n_out())):
+            return _evaluate_dense(mapped, inputs, k)
         res = mapped(*inputs)
         res = res if isinstance(res, (list, tuple)) else [res]
         return [np.array(r).reshape(-1, k) for r in res]
+
+
+def _evaluate_dense(mapped: ca.Function, inputs: list, k: int) -> list[np.ndarray]:
+    """``mapped`` (dense outputs) evaluated on numpy memory through its buffer: the
+    same numbers as a call with DM arguments, without converting 4001-column
+    matrices to DM and back (which cost 3-10x the evaluation itself).
+
+    Args:
+        mapped: ``f.map(k)``.
+        inputs: its inputs as ``(nnz_i, k)`` arrays.
+        k: the number of samples.
+    """
+    buf, evaluate = mapped.buffer()
+    args = [np.ascontiguousarray(a.T).ravel() for a in inputs]    # column-major
+    for i, a in enumerate(args):
+        buf.set_arg(i, memoryview(a))
+    outs = [np.empty(mapped.nnz_out(j)) for j in range(mapped.n_out())]
+    for j, o in enumerate(outs):
+        buf.set_res(j, memoryview(o))
+    evaluate()
+    return [np.ascontiguousarray(o.reshape(k, -1).T) for o in outs]
 
 
 def batch_function(f: ca.Function) -> _Batched:

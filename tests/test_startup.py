@@ -58,3 +58,30 @@ def test_one_compiled_dae_serves_every_grid(tmp_path, monkeypatch):
     assert actions == ["compiled", "loaded", "loaded"]
     assert len(list((tmp_path / "cache").glob("*_acceleration_dae-*.so"))) == 1
     assert np.array_equal(first.x, vm.x) and np.array_equal(first.t, vm.t)
+
+
+def test_batched_map_through_buffers_gives_the_map_call():
+    """A Function batch_function cannot translate to numpy (here an MX linear
+    solve) is mapped and evaluated on numpy memory: the same numbers, bit for
+    bit, and the same layout as the mapped Function called with DM arguments,
+    with a broadcast input and outputs of several rows."""
+    import casadi as ca
+    import numpy as np
+
+    from snakeocp.batch import batch_function
+
+    x, p = ca.MX.sym("x", 3), ca.MX.sym("p", 2)
+    A = ca.vertcat(ca.horzcat(2 + p[0], x[0], 0), ca.horzcat(x[1], 3, p[1]),
+                   ca.horzcat(0, x[2], 4))
+    f = ca.Function("f", [x, p], [ca.solve(A, x), ca.sin(x[0]) * p[1], ca.vertcat(p, x)],
+                    ["x", "p"], ["y", "s", "w"])
+    k = 37
+    rng = np.random.default_rng(7)
+    X, P = rng.normal(size=(3, k)), rng.normal(size=2)
+    batched = batch_function(f)
+    assert not batched.vectorised
+    got = batched(X, P, k=k)
+    want = f.map(k)(X, np.tile(P[:, None], (1, k)))
+    assert [g.shape for g in got] == [(3, k), (1, k), (5, k)]
+    for g, w in zip(got, want):
+        assert np.array_equal(g, np.array(w))
