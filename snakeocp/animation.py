@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .geometry import link_segments
-from .plotting import MODEL_STYLE, apply_style, model_style, trajectory_list
+from .plotting import MODEL_STYLE, model_style, style, trajectory_list
 from .trajectory import Trajectory
 
 __all__ = ["frame_indices", "animate",
@@ -173,17 +173,18 @@ def animate(trajectories, *, fps: float = 20.0, speedup: float = 10.0,
     t = _shared_times(trajs)
     base = frame_indices(t, fps=fps, speedup=speedup, t_start=t_start, t_end=t_end)
     times = t[base]
-    apply_style()
-    fig, axes = plt.subplots(1, len(trajs), figsize=(4.2 * len(trajs), 4.4), squeeze=False,
-                             dpi=dpi)
-    panels = []
-    for i, (ax, tr) in enumerate(zip(axes[0], trajs)):
-        idx = np.clip(np.searchsorted(tr.t, times - 1e-9), 0, tr.t.size - 1)
-        color = MODEL_STYLE.get(tr.model, {}).get("color", f"C{i}")
-        panels.append(_Panel(ax, tr, idx, view, labels[i] if labels else None, color, path))
-    stamp = fig.text(0.5, 0.97, "", ha="center", va="top", fontsize=10)
+    with style():                  # the artists take the style; rcParams are kept
+        fig, axes = plt.subplots(1, len(trajs), figsize=(4.2 * len(trajs), 4.4),
+                                 squeeze=False, dpi=dpi)
+        panels = []
+        for i, (ax, tr) in enumerate(zip(axes[0], trajs)):
+            idx = np.clip(np.searchsorted(tr.t, times - 1e-9), 0, tr.t.size - 1)
+            color = MODEL_STYLE.get(tr.model, {}).get("color", f"C{i}")
+            panels.append(_Panel(ax, tr, idx, view, labels[i] if labels else None, color,
+                                 path))
+        stamp = fig.text(0.5, 0.97, "", ha="center", va="top", fontsize=10)
+        fig.tight_layout(rect=(0, 0, 1, 0.93))
     head = f"{title}   " if title else ""
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
 
     def update(frame):
         # drawing a frame by hand (draw_frame) counts as rendering: no "deleted

@@ -60,7 +60,7 @@ def reproduce_figures(out_dir, *, figures=("fig5", "fig6"), rtol=1e-8, atol=1e-8
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plotting import plot_comparison
+    from .plotting import plot_comparison, style
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -82,7 +82,8 @@ def reproduce_figures(out_dir, *, figures=("fig5", "fig6"), rtol=1e-8, atol=1e-8
         summary[fig] = {"complex": c, "control-oriented": co,
                         "ratio_control_oriented_to_complex": ratios}
         f = plot_comparison(trajs, FIGURES.get(fig, fig))
-        f.savefig(out / f"{fig}.png", dpi=120)
+        with style():                                   # its savefig settings
+            f.savefig(out / f"{fig}.png", dpi=120)
         plt.close(f)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     (out / "summary.md").write_text(summary_table(summary))

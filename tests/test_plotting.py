@@ -87,7 +87,7 @@ def test_comparison_draws_each_trajectory_in_each_panel(runs):
 def test_joints_in_the_model_unit_with_references_and_time_range(runs):
     fig = plotting.plot_joints(runs, joints=(1, 5), t_range=(2.0, 6.0))
     for ax, tr in zip(fig.axes, runs):
-        scale, unit = plotting.JOINT_UNIT[tr.model]
+        scale, unit = plotting.joint_display(tr)
         assert ax.get_ylabel() == f"joint coordinate [{unit}]"
         assert len(ax.lines) == 4                  # two joints, each with its reference
         measured = ax.lines[0::2]
@@ -95,7 +95,9 @@ def test_joints_in_the_model_unit_with_references_and_time_range(runs):
             assert ln.get_label() == f"$\\phi_{{{j}}}$"
             np.testing.assert_allclose(ln.get_ydata(), scale * tr.joint_coordinates[:, j - 1])
         assert ax.get_xlim() == (2.0, 6.0)
-    assert plotting.JOINT_UNIT["complex"] == (180.0 / math.pi, "deg")
+    # what the models' joint layouts declare: revolute in rad (shown in deg), prismatic in m
+    assert plotting.joint_display(runs[0]) == (180.0 / math.pi, "deg")
+    assert plotting.joint_display(runs[1]) == (1.0, "m")
     plt.close(fig)
     fig = plotting.plot_joints(runs[1], joints=(3,), reference=False)
     assert len(fig.axes[0].lines) == 1 and "reference" not in fig.axes[0].get_title()
@@ -130,3 +132,57 @@ def test_head_trace_draws_the_head_and_the_mean_joint(runs):
                                np.degrees(tr.joint_coordinates.mean(axis=1)))
     assert fig.get_suptitle() == "turning"
     plt.close(fig)
+
+
+def _rc():
+    import matplotlib as mpl
+    return {k: v for k, v in mpl.rcParams.items() if k != "backend"}
+
+
+def _animated(runs):
+    from snakeocp.animation import animate
+
+    fig, anim = animate(runs, fps=1.0)
+    anim.update_frame(0)            # rendered once: no "deleted without rendering" warning
+    return fig
+
+
+def test_no_global_style_change_on_import():
+    """Importing the plotting modules leaves matplotlib.rcParams as they were."""
+    import subprocess
+    import sys
+
+    code = ("import matplotlib as mpl; b = dict(mpl.rcParams); "
+            "import snakeocp.plotting, snakeocp.animation, snakeocp.sweeps.plots; "
+            "assert dict(mpl.rcParams) == b")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+@pytest.mark.parametrize("make", [
+    lambda r: plotting.plot_comparison(r, "test"),
+    lambda r: plotting.plot_joints(r),
+    lambda r: plotting.plot_power(r),
+    lambda r: plotting.plot_head_trace(r[0]),
+    lambda r: _animated(r),
+])
+def test_plot_functions_style_their_figures_without_changing_rcparams(runs, make):
+    before = _rc()
+    fig = make(runs)
+    assert _rc() == before
+    # the style was in force while drawing: axes titles at 10 pt (matplotlib: 12)
+    titled = [ax for ax in fig.axes if ax.get_title()]
+    assert titled and all(ax.title.get_fontsize() == 10 for ax in titled)
+    plt.close(fig)
+
+
+def test_plot_functions_draw_into_the_axes_or_figure_given(runs):
+    fig, (a, b) = plt.subplots(1, 2)
+    assert plotting.plot_power(runs, ax=b) is fig
+    assert len(b.lines) == 2 * len(runs) and not a.lines
+    plt.close(fig)
+    for make, n_axes in ((lambda f: plotting.plot_comparison(runs, fig=f), 4),
+                         (lambda f: plotting.plot_joints(runs, fig=f), len(runs)),
+                         (lambda f: plotting.plot_head_trace(runs[0], fig=f), 2)):
+        fig = plt.figure()
+        assert make(fig) is fig and len(fig.axes) == n_axes
+        plt.close(fig)

@@ -11,6 +11,7 @@ import json
 
 import numpy as np
 
+from ..plotting import styled
 from .evaluate import METRIC_UNITS, METRICS
 
 __all__ = ["heatmap", "speed_power_scatter", "pareto_front", "check_heatmap_axes",
@@ -104,6 +105,7 @@ def _flat(ds, *names):
     return [np.asarray(a.values, dtype=float).ravel()[mask] for a in arrays]
 
 
+@styled
 def heatmap(ds, metric: str, x: str, y: str, *, ax=None, bins: int = 12, cmap="viridis"):
     """Heat map of ``metric`` over the swept parameters ``x`` and ``y``.
 
@@ -124,8 +126,6 @@ def heatmap(ds, metric: str, x: str, y: str, *, ax=None, bins: int = 12, cmap="v
     """
     import matplotlib.pyplot as plt
 
-    from ..plotting import apply_style
-    apply_style()
     spec = json.loads(ds.attrs["spec"])
     swept = list(spec["grid"]) + list(spec["random"])
     _check_metric_and_axes(swept, metric, x, y)
@@ -193,6 +193,7 @@ def pareto_front(speed, power) -> np.ndarray:
     return np.array(front, dtype=int)
 
 
+@styled
 def speed_power_scatter(ds, *, speed: str = "mean_forward_velocity",
                         power: str = "mean_absolute_power", color: str | None = None,
                         ax=None):
@@ -209,8 +210,6 @@ def speed_power_scatter(ds, *, speed: str = "mean_forward_velocity",
     """
     import matplotlib.pyplot as plt
 
-    from ..plotting import apply_style
-    apply_style()
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 4))
     names = [speed, power] + ([color] if color else [])
