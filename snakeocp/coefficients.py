@@ -76,9 +76,10 @@ def load_params(path, model: str, n_links: int = 10, *, required_n_links: int | 
     data = load_coefficient_file(path)
     if data.get("kind") == "gait-schedule":      # snakeocp calibrate --schedule
         raise ValueError(f"{path} holds a gait schedule (coefficients that depend on the "
-                         f"gait), which this command does not apply yet; `snakeocp simulate "
-                         f"--model control-oriented --params {path}` does, or load it with "
-                         f"snakeocp.calibration.Schedule.load")
+                         f"gait), which this command does not apply; `snakeocp simulate "
+                         f"--model control-oriented --params {path}` does (and stability, "
+                         f"animate, follow-path, optimise-gait, sweep, mpc), or load it "
+                         f"with snakeocp.calibration.Schedule.load")
     declared = data.get("model")
     if declared is not None and declared != model:
         raise ValueError(f"{path}: the file is for model {declared!r}, not {model!r}")

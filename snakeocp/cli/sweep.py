@@ -13,6 +13,12 @@ spaced values, both ends included). Random ranges: ``NAME=LOW:HIGH``. Names
 ending in ``_deg`` (``alpha_deg``, ``omega_deg``, ``beta_deg``, ``offset_deg``)
 take degrees (``alpha_deg`` and ``offset_deg`` only for the complex model); the
 results are in SI units. Running the same command again resumes the sweep.
+
+With ``--params fitted.toml`` (a gait schedule of ``snakeocp calibrate
+--schedule``) on the control-oriented model, every point runs the schedule's
+coefficients and amplitude map at its gait; the gait is the complex-model gait it
+stands for, ``alpha_deg`` and ``offset_deg`` in degrees of joint angle, and the
+powers are in complex-model watts (``power_factor`` per point in the file).
 """
 
 from __future__ import annotations
@@ -157,6 +163,12 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the random samples")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="fix a parameter at VALUE instead of its default (repeatable)")
+    p.add_argument("--params", metavar="FILE",
+                   help="coefficient file in place of the model's preset (the base of "
+                        "every point), or a gait schedule (snakeocp calibrate --schedule) "
+                        "for the control-oriented model: its coefficients and amplitude "
+                        "map at each point's gait, alpha_deg/offset_deg the complex "
+                        "model's joint angles, powers in complex-model watts")
     p.add_argument("--controller", choices=["acceleration", "torque"],
                    default="acceleration")
     p.add_argument("--quadratic-drag", action="store_true",
@@ -211,14 +223,65 @@ def build_spec(args):
         raise ValueError(f"--samples {args.samples}: {args.samples:.3g} runs of {args.periods} "
                          f"periods each (at a few seconds per run, years of work); at most "
                          f"{MAX_POINTS:,} per sweep")
-    return SweepSpec(model=args.model, pattern=args.pattern,
-                     grid=parse_grid(args.grid, args.model),
-                     random=parse_random(args.random, args.model), samples=args.samples,
-                     seed=args.seed, base=parse_fixed(args.set, args.model),
+    schedule = _load_schedule(args)
+    # with a schedule the gait is the complex model's: its joint angles take degrees
+    joints = "complex" if schedule is not None else args.model
+    grid = parse_grid(args.grid, joints)
+    random = parse_random(args.random, joints)
+    base = {**_file_base(args, set(grid) | set(random)), **parse_fixed(args.set, joints)}
+    return SweepSpec(model=args.model, pattern=args.pattern, grid=grid, random=random,
+                     samples=args.samples, seed=args.seed, base=base,
                      periods=args.periods, average_periods=args.average_periods,
                      samples_per_period=args.samples_per_period,
                      steady_tol=args.steady_tol, controller=args.controller,
-                     options=options, rtol=args.rtol, atol=args.atol, solver=args.solver)
+                     options=options, rtol=args.rtol, atol=args.atol, solver=args.solver,
+                     schedule=None if schedule is None else schedule.to_dict())
+
+
+def _load_schedule(args):
+    """The gait schedule of ``--params`` (None without one); alpha and offset must
+    then be given in degrees of the complex model's joint angle."""
+    from ._schedule import load_schedule_arg
+
+    schedule = load_schedule_arg(args)       # refuses one for the complex model
+    if schedule is not None:
+        for text in (args.grid or []) + (args.random or []) + (args.set or []):
+            name = text.split("=", 1)[0].strip()
+            if name in ("alpha", "offset"):
+                raise ValueError(f"{name}: with a gait schedule (--params) give the gait "
+                                 f"as the complex model's joint angle, {name}_deg")
+    return schedule
+
+
+def _file_base(args, swept) -> dict:
+    """The coefficients of a plain ``--params`` file as base values (not those swept)."""
+    from ..calibration.schedule import is_schedule_file
+
+    if not args.params or is_schedule_file(args.params):
+        return {}
+    from ..coefficients import load_params
+
+    params = load_params(args.params, args.model)
+    values = dict(zip(params.SYMBOLS, (float(v) for v in params.vector())))
+    values["n_links"] = params.n_links
+    return {k: v for k, v in values.items() if k not in swept}
+
+
+def _envelope_warnings(spec) -> None:
+    """Warn, once per quantity with the worst point, where a scheduled sweep's gaits
+    leave the schedule's envelope (:func:`snakeocp.validity.check_schedule`; each
+    record also says ``inside_envelope``)."""
+    from .. import validity
+    from ..calibration.schedule import GaitPoint, Schedule
+
+    sched = Schedule.from_dict(spec.schedule, "the sweep's schedule")
+    found = []
+    for i in range(spec.n_points):
+        v = spec.settings(i)["values"]
+        point = GaitPoint(spec.pattern, v["alpha"], v["omega"], v["beta"])
+        found.append(validity.check_schedule(sched, point, n_links=int(v["n_links"]),
+                                             kp=v["kp"], kd=v["kd"]))
+    warn_all(validity.worst_of(found, spec.n_points, "sweep points"))
 
 
 def _check_validity(spec) -> None:
@@ -259,7 +322,10 @@ def run(args) -> int:
         heatmaps.append((*parts, path))
     check_outputs(args, {"heatmap": Output(IMAGE_SUFFIXES), **OUTPUTS},
                   values={"heatmap": [h[-1] for h in heatmaps]})
-    _check_validity(spec)
+    if spec.schedule is None:
+        _check_validity(spec)
+    else:               # the schedule's envelope takes precedence (as in every command)
+        _envelope_warnings(spec)
     info(f"sweep of the {spec.model} model: {spec.n_points} points over "
          f"{', '.join(spec.swept)}; results in {args.out}")
     progress = Progress("sweep", enabled=not args.no_progress)
@@ -277,6 +343,9 @@ def run(args) -> int:
                "sim_seconds_per_wall_second": (res.simulated_time / res.wall_time
                                                if res.computed else None),
                "fingerprint": spec.fingerprint()}
+    if spec.schedule is not None:
+        summary["schedule"] = {"file": args.params, "power_units": "complex-model W",
+                               "gait_units": "complex-model joint angles"}
     best = fastest_point(ds, tuple(spec.random))
     if best is not None:
         summary["fastest_point"] = best

@@ -54,6 +54,10 @@ def steady_state_metrics(problem: GaitProblem, gait: Gait, *, settle_time: float
 
     Returns ``{"success": False, "status"}`` when the simulation fails.
     """
+    if problem.schedule is not None:
+        raise ValueError("steady_state_metrics simulates the problem's model with its own "
+                         "coefficients; a scheduled problem's depend on the gait: "
+                         "simulate the schedule's coefficients at the gait instead")
     T = gait.period
     periods = max(min_periods, math.ceil(settle_time / T) + 1)
     k = samples_per_period

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from ..gaits import JointPD, amplitude_profile
@@ -75,6 +76,16 @@ class GaitProblem:
             the objective. 0 disables it.
         no_net_heading_change: constrain the heading to return to its initial
             value after one period (else it may turn by a free angle per period).
+        schedule: a gait schedule (:class:`~snakeocp.calibration.Schedule`, the
+            file of ``snakeocp calibrate --schedule``) for the control-oriented
+            model, or None. With it the decision alpha is the complex model's joint
+            amplitude [rad] that the gait stands for, the coefficients and the
+            amplitude map are the schedule's CasADi expressions of (alpha, omega,
+            beta), the mean power is in complex-model watts (the scheduled power
+            factor times the model's own; the budget, the objective and the
+            solution's means too), ``max_amplitude`` bounds the complex model's
+            joint angle [rad], and alpha, omega and beta are bounded to the
+            schedule's envelope as well.
     """
 
     model: Model
@@ -92,6 +103,7 @@ class GaitProblem:
     params: object = None
     no_net_heading_change: bool = True
     smoothing: float = 1e-2
+    schedule: object = None
 
     def __post_init__(self):
         if not isinstance(self.model, Model):
@@ -130,6 +142,25 @@ class GaitProblem:
             raise ValueError("the parametric gaits run under the PD law (41) on commanded "
                              "joint accelerations: controller.kind must be 'acceleration'")
         self.model.params_vector(self.params)      # validates params
+        if self.schedule is not None:
+            self._check_schedule()
+
+    def _check_schedule(self) -> None:
+        if self.model.joint.is_angle:
+            raise ValueError(f"a gait schedule sets the control-oriented model's "
+                             f"coefficients; it does not apply to the {self.model.name} model")
+        if not self.parametric:
+            raise ValueError("a gait schedule depends on (alpha, omega, beta): it needs a "
+                             "parametric pattern (lateral or eel), not 'free'")
+        if self.schedule.n_links != self.model.n_links:
+            raise ValueError(f"the gait schedule is calibrated for N = "
+                             f"{self.schedule.n_links} links, the model has "
+                             f"{self.model.n_links}")
+        bounds = self.gait_bounds()
+        for name, (lo, hi) in zip(("alpha", "omega", "beta"), bounds):
+            if not lo < hi:
+                raise ValueError(f"the limits leave no {name} inside the schedule's "
+                                 f"envelope: bounds [{lo:.6g}, {hi:.6g}] (rad, rad/s)")
 
     @property
     def parametric(self) -> bool:
@@ -144,12 +175,57 @@ class GaitProblem:
         return amplitude_profile(self.pattern, self.model.n_links)
 
     def alpha_bounds(self) -> tuple[float, float]:
-        """Bounds on alpha >= 0 (a negative alpha is a half-period time shift)."""
+        """Bounds on alpha >= 0 (a negative alpha is a half-period time shift); with
+        a schedule, on the complex model's joint amplitude [rad] within the envelope."""
+        if self.schedule is not None:
+            return self.gait_bounds()[0]
         if self.max_amplitude is not None:
             return (0.0, self.max_amplitude / float(np.max(self.amplitude_weights())))
         # without a bound: the model's default (60 deg of joint angle, or half a
         # link length)
         return (0.0, self.model.default_joint_bound(self.params))
+
+    def gait_bounds(self) -> tuple[tuple[float, float], ...]:
+        """Bounds on the decision ``(alpha, omega, beta)`` of a parametric gait: the
+        problem's own, and with a schedule its envelope too (alpha the complex
+        model's joint amplitude [rad], omega [rad/s], beta [rad])."""
+        if self.schedule is None:
+            return (self.alpha_bounds(), self.frequency_bounds, self.phase_bounds)
+        env = self.schedule.envelope[self.pattern]
+        rad = {name: (math.radians(lo), math.radians(hi)) for name, (lo, hi) in env.items()}
+        a_hi = rad["alpha"][1]
+        if self.max_amplitude is not None:
+            a_hi = min(a_hi, self.max_amplitude / float(np.max(self.amplitude_weights())))
+        own = {"omega": self.frequency_bounds, "beta": self.phase_bounds}
+        return ((rad["alpha"][0], a_hi),) + tuple(
+            (max(own[n][0], rad[n][0]), min(own[n][1], rad[n][1])) for n in ("omega", "beta"))
+
+    def schedule_function(self):
+        """The schedule as a CasADi Function of the gait (see
+        :func:`snakeocp.calibration.schedule_casadi.schedule_function`), or None."""
+        if self.schedule is None:
+            return None
+        from ..calibration.schedule_casadi import schedule_function
+        return schedule_function(self.schedule, self.pattern, self.model.param_names)
+
+    def scheduled(self, gait_params) -> dict:
+        """What the model runs for the decision ``(alpha, omega, beta)``: ``amplitude``
+        (the model's joint amplitude), ``params`` (its parameter vector),
+        ``power_factor`` and ``amplitude_map`` (1 and None without a schedule).
+
+        Args:
+            gait_params: ``(alpha, omega, beta)`` in the decision's units.
+        """
+        alpha = float(gait_params[0])
+        f = self.schedule_function()
+        if f is None:
+            return {"amplitude": alpha, "params": self.params_vector, "power_factor": 1.0,
+                    "amplitude_map": None}
+        out = f(gait=ca.DM([float(v) for v in gait_params]), p=self.params_vector)
+        return {"amplitude": float(out["joint_amplitude"]),
+                "params": np.array(out["params"], dtype=float).ravel(),
+                "power_factor": float(out["power_factor"]),
+                "amplitude_map": float(out["amplitude_map"])}
 
     def describe(self) -> dict:
         return {"model": self.model.name, "n_links": self.model.n_links,
@@ -161,4 +237,7 @@ class GaitProblem:
                 "controller": {"kp": self.controller.kp, "kd": self.controller.kd},
                 "no_net_heading_change": self.no_net_heading_change,
                 "smoothing": self.smoothing if self.pattern == "free" else None,
-                "joint_unit": self.model.joint_unit}
+                "joint_unit": self.model.joint_unit,
+                "schedule": None if self.schedule is None else {
+                    "envelope": self.schedule.envelope[self.pattern],
+                    "max_amplitude_unit": "rad (complex-model joint angle)"}}

@@ -105,9 +105,10 @@ def resimulate(sol: GaitSolution, samples_per_interval: int = 20) -> Resimulatio
     """Re-simulate one period of ``sol`` with IDAS from its initial state and compare.
 
     Parametric gaits run through :func:`snakeocp.simulate.simulate` with the optimal
-    gait (offset 0) and the problem's PD law; free-form gaits integrate the model
-    DAE with the joint accelerations given by the collocation polynomial of each
-    interval (``S vdot = a(t)``).
+    gait (offset 0), the solution's coefficients and the problem's PD law;
+    free-form gaits integrate the model DAE with the joint accelerations given by
+    the collocation polynomial of each interval (``S vdot = a(t)``). The mean powers
+    are in the solution's watts (``GaitSolution.power_factor``).
 
     Args:
         sol: the :class:`GaitSolution` to re-simulate.
@@ -119,15 +120,16 @@ def resimulate(sol: GaitSolution, samples_per_interval: int = 20) -> Resimulatio
     if problem.parametric:
         traj = simulate(model, sol.gait, problem.controller,
                         timepts=np.linspace(0.0, T, K * m + 1), x0=sol.initial_state,
-                        params=problem.params_vector, rtol=1e-10, atol=1e-10,
+                        params=sol.params_vector, rtol=1e-10, atol=1e-10,
                         raise_on_failure=False)
     else:
         traj = _freeform_period(sol, m)
     t, X = traj.t, traj.x
     window = (float(t[0]), float(t[-1]))
     U = metrics.mean_forward_velocity(traj, window)
-    P = metrics.mean_power(traj, window)
-    Pa = metrics.mean_absolute_power(traj, window)
+    # in the solution's watts (with a schedule: complex-model watts by its factor)
+    P = sol.power_factor * metrics.mean_power(traj, window)
+    Pa = sol.power_factor * metrics.mean_absolute_power(traj, window)
     # states at the interval starts
     idx = np.arange(0, len(t), m)
     starts = sol.grid.x[np.arange(0, K * (tr.degree + 1) + 1, tr.degree + 1)]

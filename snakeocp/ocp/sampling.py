@@ -34,7 +34,7 @@ def sampled_gait(model, p, t, X, U, Vd) -> SampledGait:
         cm_position=np.asarray(out["cm_position"]).reshape(k, 2))
 
 
-def solution_grids(nlp: TranscribedNLP, parts: dict, T: float, refine: int):
+def solution_grids(nlp: TranscribedNLP, parts: dict, T: float, refine: int, params=None):
     """Collocation grid and refined grid (two :class:`SampledGait`) from the
     decision values.
 
@@ -43,10 +43,12 @@ def solution_grids(nlp: TranscribedNLP, parts: dict, T: float, refine: int):
         parts: the decision values by block (``nlp.unpack(w)``).
         T: the period [s].
         refine: samples per interval of the refined grid.
+        params: the model's parameter vector at the solution (a schedule's at the
+            optimal gait); None: the problem's.
     """
     tr, model = nlp.tr, nlp.model
     K, d = tr.intervals, tr.degree
-    p = nlp.problem.params_vector
+    p = nlp.problem.params_vector if params is None else params
     Xs, Xc, Vc, Uc = parts["Xs"], parts["Xc"], parts["Vc"], parts["Uc"]
     _, D, _ = tr.tables()
     t_grid, x_grid, u_grid, v_grid = [], [], [], []

@@ -81,7 +81,8 @@ class Resimulation:
     Attributes:
         trajectory: the simulated :class:`~snakeocp.trajectory.Trajectory` (one period).
         mean_forward_velocity: its mean forward velocity over the period [m/s].
-        mean_power: its mean power [W] (signed) and ``mean_absolute_power``.
+        mean_power: its mean power [W] (signed) and ``mean_absolute_power``, in the
+            solution's watts (complex-model watts by the power factor with a schedule).
         velocity_error: |U_sim - U_col| / |U_col|.
         power_error: |P_sim - P_col| / |P_col|.
         state_error: max over the interval starts of the inf-norm of x_sim - x_col
@@ -154,6 +155,14 @@ class GaitSolution:
         closest_feasible: after a failure with a required speed, the fastest gait
             under the other limits (a :class:`GaitSolution`), else None.
         state_names: names of the columns of ``x``.
+        schedule: with a gait schedule, the complex-model gait the optimum stands
+            for and what the schedule gives there (``alpha_rad``, ``alpha_deg``,
+            ``amplitude_map_m_per_rad``, ``joint_amplitude_m``, ``power_factor``,
+            ``coefficients``, ``params``, and the means in the model's own watts,
+            ``mean_power_control_oriented``); ``alpha`` is then the model's joint
+            amplitude [m] and the mean powers are complex-model watts (the sampled
+            ``power`` of ``grid`` and ``refined`` stays the model's own). None
+            without a schedule.
     """
 
     __repr__ = compact_repr
@@ -186,6 +195,7 @@ class GaitSolution:
     cpu_time: dict = field(default_factory=dict)
     decision: np.ndarray | None = field(default=None, repr=False)
     closest_feasible: "GaitSolution | None" = field(default=None, repr=False)
+    schedule: dict | None = field(default=None, repr=False)
 
     @property
     def success(self) -> bool:
@@ -198,6 +208,20 @@ class GaitSolution:
         if self.alpha is None:
             return None
         return Gait(self.problem.pattern, self.alpha, self.omega, self.beta)
+
+    @property
+    def params_vector(self) -> np.ndarray:
+        """The model's parameter vector at the solution (a schedule's at the optimal
+        gait, else the problem's)."""
+        if self.schedule is not None:
+            return np.asarray(self.schedule["params"], dtype=float)
+        return self.problem.params_vector
+
+    @property
+    def power_factor(self) -> float:
+        """Watts of the solution's mean powers per watt of the model (the schedule's
+        power factor, else 1)."""
+        return 1.0 if self.schedule is None else float(self.schedule["power_factor"])
 
     @property
     def initial_state(self) -> np.ndarray:
@@ -248,6 +272,8 @@ class GaitSolution:
                 "omega": cf.omega, "beta": cf.beta, "period": cf.period,
                 "mean_forward_velocity": cf.mean_forward_velocity,
                 "mean_power": cf.mean_power, "cost_of_transport": cf.cost_of_transport}
+        if self.schedule is not None:
+            out["schedule"] = dict(self.schedule)
         if self.resimulation is not None:
             out["resimulation"] = self.resimulation.to_dict()
             out["resimulation_velocity_error"] = self.resimulation.velocity_error

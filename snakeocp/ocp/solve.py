@@ -104,7 +104,9 @@ def _solution(nlp: TranscribedNLP, outcome: NlpOutcome, refine: int,
     U, P, Pa, T, gval = (np.array(z).ravel() for z in nlp.report(w))
     U, P, Pa, T = float(U[0]), float(P[0]), float(Pa[0]), float(T[0])
     parts = nlp.unpack(w)
-    grid, refined = solution_grids(nlp, parts, T, refine)
+    scheduled = problem.scheduled(parts["gp"][:, 0]) if problem.parametric else None
+    grid, refined = solution_grids(nlp, parts, T, refine,
+                                   params=None if scheduled is None else scheduled["params"])
     viol = constraint_violations(nlp, gval, w)
     P_lim = P if problem.power == "signed" else Pa
     if status.ok:
@@ -113,9 +115,12 @@ def _solution(nlp: TranscribedNLP, outcome: NlpOutcome, refine: int,
     else:
         info = {"mean_forward_velocity": U, "power_for_limits": P_lim, "violations": viol}
         message = _failure_words(problem, outcome, info)
-    alpha = omega = beta = None
+    alpha = omega = beta = schedule = None
     if problem.parametric:
         alpha, omega, beta = (float(v) for v in parts["gp"][:, 0])
+        if problem.schedule is not None:
+            schedule = _schedule_point(problem, alpha, scheduled, P, Pa)
+            alpha = scheduled["amplitude"]
     return GaitSolution(
         problem=problem, transcription=tr, status=status,
         solver_status=outcome.return_status,
@@ -127,7 +132,25 @@ def _solution(nlp: TranscribedNLP, outcome: NlpOutcome, refine: int,
         heading_change=float(grid.heading[-1] - grid.heading[0]),
         constraint_violation=float(max(viol.values())), violations=viol,
         grid=grid, refined=refined, objective=outcome.f, iterate=outcome.kept,
-        state_names=problem.model.state_names, cpu_time=cpu, decision=w)
+        state_names=problem.model.state_names, cpu_time=cpu, decision=w,
+        schedule=schedule)
+
+
+def _schedule_point(problem: GaitProblem, alpha: float, scheduled: dict, P: float,
+                    Pa: float) -> dict:
+    """The solution's ``schedule`` entry: the complex-model gait the optimum stands
+    for and what the schedule gives there."""
+    model = problem.model
+    names = model.param_names
+    coeffs = {n: float(v) for n, v in zip(names, scheduled["params"])
+              if n in ("c_t", "c_n", "mu_n", "lambda_1", "lambda_2", "lambda_3")}
+    f = scheduled["power_factor"]
+    return {"alpha_rad": alpha, "alpha_deg": math.degrees(alpha),
+            "amplitude_map_m_per_rad": scheduled["amplitude_map"],
+            "joint_amplitude_m": scheduled["amplitude"], "power_factor": f,
+            "coefficients": coeffs, "params": [float(v) for v in scheduled["params"]],
+            "mean_power_control_oriented": P / f,
+            "mean_absolute_power_control_oriented": Pa / f}
 
 
 def _solve_once(problem: GaitProblem, tr: DirectCollocation, options: SolverOptions,

@@ -180,7 +180,18 @@ class TranscribedNLP:
             T_cell, gp_cell = gq[0], ca.SX.zeros(3)
         z = ca.vertcat(X0, ca.vec(Xc), ca.vec(Vc), ca.vec(Uc), gq)
         c = ca.vertcat(tau0, p)
-        cell_out = self.interval(X0, Xc, Vc, Uc, T_cell, gp_cell, tau0, p)
+        schedule = problem.schedule_function()
+        if schedule is None:
+            cell_out = self.interval(X0, Xc, Vc, Uc, T_cell, gp_cell, tau0, p)
+        else:
+            # the schedule at the decision gait: the model's amplitude, coefficients
+            # and the power factor (complex-model watts) as expressions of gq
+            sch = schedule(gait=gq, p=p)
+            gp_cell = ca.vertcat(sch["joint_amplitude"], gq[1], gq[2])
+            cell_out = list(self.interval(X0, Xc, Vc, Uc, T_cell, gp_cell, tau0,
+                                          sch["params"]))
+            for i in (3, 4):                # int_p, int_pabs
+                cell_out[i] = sch["power_factor"] * cell_out[i]
         self.n_eq = cell_out[0].shape[0]
         y = ca.vertcat(*[ca.vec(o) for o in cell_out])
         self.cell = ca.Function("cell", [z, c], [y], ["z", "c"], ["y"])
@@ -283,8 +294,7 @@ class TranscribedNLP:
             self._set_bound("Uc", None, -problem.max_actuator, problem.max_actuator)
         w_lo, w_hi = problem.frequency_bounds
         if problem.parametric:
-            a_lo, a_hi = problem.alpha_bounds()
-            b_lo, b_hi = problem.phase_bounds
+            (a_lo, a_hi), (w_lo, w_hi), (b_lo, b_hi) = problem.gait_bounds()
             for k in range(K):
                 self._set_bound("gp", (0, k), a_lo, a_hi)
                 self._set_bound("gp", (1, k), w_lo, w_hi)

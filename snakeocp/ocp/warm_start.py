@@ -18,21 +18,26 @@ __all__ = ["default_initial_gait", "periodic_warm_start", "initial_decision"]
 
 def default_initial_gait(problem: GaitProblem) -> Gait:
     """The paper's gait (omega 120 deg/s, beta 40 deg, Fig. 5/6 amplitude), moved
-    inside the problem's bounds.
+    inside the problem's bounds (with a schedule, in the decision's units: alpha the
+    complex model's 13.9 deg).
 
     Args:
         problem: the :class:`GaitProblem` whose bounds the gait must meet.
     """
     pattern = "lateral" if problem.pattern == "free" else problem.pattern
     a_lo, a_hi = problem.alpha_bounds() if problem.parametric else (0.0, math.inf)
-    alpha = PAPER_AMPLITUDE.get(problem.model.name, 0.05)
+    # with a schedule the decision alpha is the complex model's joint angle
+    name = "complex" if problem.schedule is not None else problem.model.name
+    alpha = PAPER_AMPLITUDE.get(name, 0.05)
     if problem.max_amplitude is not None:
         w = GaitProblem(problem.model, pattern=pattern).amplitude_weights().max()
         alpha = min(alpha, 0.9 * problem.max_amplitude / w)
     alpha = min(max(alpha, a_lo), a_hi)
-    w_lo, w_hi = problem.frequency_bounds
+    if problem.parametric:
+        _, (w_lo, w_hi), (b_lo, b_hi) = problem.gait_bounds()
+    else:
+        (w_lo, w_hi), (b_lo, b_hi) = problem.frequency_bounds, problem.phase_bounds
     omega = min(max(math.radians(120.0), w_lo), w_hi)
-    b_lo, b_hi = problem.phase_bounds
     beta = min(max(math.radians(40.0), b_lo), b_hi)
     return Gait(pattern, alpha, omega, beta)
 
@@ -43,7 +48,7 @@ def _warm_controller(problem: GaitProblem) -> JointPD:
 
 
 def periodic_warm_start(problem: GaitProblem, gait: Gait, periods: int = 12,
-                        samples_per_period: int = 400):
+                        samples_per_period: int = 400, params=None):
     """Simulate ``periods`` periods of ``gait`` from rest and return the last one,
     anchored (heading and CM position zero at its start), as (t, x) with t from 0
     to the period.
@@ -53,12 +58,14 @@ def periodic_warm_start(problem: GaitProblem, gait: Gait, periods: int = 12,
         gait: the sinusoidal gait to simulate.
         periods: periods simulated from rest.
         samples_per_period: output samples per period.
+        params: the model's parameter vector (None: the problem's).
     """
     T = gait.period
     k = samples_per_period
     timepts = np.linspace(0.0, periods * T, periods * k + 1)
     traj = simulate(problem.model, gait, _warm_controller(problem), timepts=timepts,
-                    params=problem.params_vector, rtol=1e-8, atol=1e-8)
+                    params=problem.params_vector if params is None else params,
+                    rtol=1e-8, atol=1e-8)
     X = traj.x[-(k + 1):]
     return np.linspace(0.0, T, k + 1), problem.model.anchor(X)
 
@@ -66,9 +73,16 @@ def periodic_warm_start(problem: GaitProblem, gait: Gait, periods: int = 12,
 def _from_solution(nlp: TranscribedNLP, problem: GaitProblem, warm_start) -> np.ndarray:
     """A previous solution on any grid: its refined samples, the actuators
     recomputed from its joint accelerations by the computed torque."""
-    model, p = problem.model, problem.params_vector
+    model = problem.model
     T = warm_start.period
     ref = warm_start.refined
+    gait = warm_start.gait or default_initial_gait(problem)
+    alpha = gait.amplitude
+    if problem.schedule is not None:       # the decision: the complex-model angle
+        alpha = (warm_start.schedule["alpha_rad"] if warm_start.schedule is not None
+                 else default_initial_gait(problem).amplitude)
+    gp = [alpha, 2 * math.pi / T, gait.phase_shift]
+    p = problem.scheduled(gp)["params"] if problem.parametric else problem.params_vector
 
     def state_at(tau):
         return warm_start.sample_state(np.atleast_1d(tau) * T)
@@ -84,17 +98,22 @@ def _from_solution(nlp: TranscribedNLP, problem: GaitProblem, warm_start) -> np.
             uu.append(np.array(b).ravel())
         return np.array(vd), np.array(uu)
 
-    gait = warm_start.gait or default_initial_gait(problem)
-    gp = [gait.amplitude, 2 * math.pi / T, gait.phase_shift]
     return nlp.initial_guess(state_at, vdot_u_at, gp, T)
 
 
 def _from_gait(nlp: TranscribedNLP, problem: GaitProblem, gait: Gait) -> np.ndarray:
     """The simulated periodic orbit of ``gait``, the accelerations and actuators
     from the closed loop along it."""
-    model, p = problem.model, problem.params_vector
+    model = problem.model
     T = gait.period
-    ts, Xs = periodic_warm_start(problem, gait)
+    gp = [gait.amplitude, gait.frequency, gait.phase_shift]
+    if problem.schedule is not None:     # gait in the decision's units (complex angle)
+        sch = problem.scheduled(gp)
+        p = sch["params"]
+        gait = Gait(gait.pattern, sch["amplitude"], gait.frequency, gait.phase_shift)
+    else:
+        p = problem.params_vector
+    ts, Xs = periodic_warm_start(problem, gait, params=p)
 
     def state_at(tau):
         return np.stack([np.interp(np.atleast_1d(tau) * T, ts, Xs[:, i])
@@ -111,7 +130,6 @@ def _from_gait(nlp: TranscribedNLP, problem: GaitProblem, gait: Gait) -> np.ndar
             uu.append(np.array(b).ravel())
         return np.array(vd), np.array(uu)
 
-    gp = [gait.amplitude, gait.frequency, gait.phase_shift]
     return nlp.initial_guess(state_at, vdot_u_at, gp, T)
 
 
@@ -123,7 +141,8 @@ def initial_decision(nlp: TranscribedNLP, problem: GaitProblem, initial_gait=Non
         nlp: the :class:`~snakeocp.ocp.transcription.TranscribedNLP`.
         problem: its problem.
         initial_gait: a sinusoidal gait whose simulated orbit is the start (default
-            :func:`default_initial_gait`).
+            :func:`default_initial_gait`; with a schedule its amplitude is the
+            complex model's joint angle [rad]).
         warm_start: a previous :class:`GaitSolution` to start from instead.
     """
     if warm_start is not None:

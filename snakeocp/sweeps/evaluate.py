@@ -29,6 +29,14 @@ do not depend on where in the cycle the window starts:
   ``steady_state`` is ``steady_change <= steady_tol``;
 * ``max_abs_actuator`` [N m or N] over the window.
 
+With a gait schedule (``SweepSpec.schedule``) each point's ``alpha`` and
+``offset`` are the complex model's joint angles: the schedule gives the point's
+coefficients and amplitude map (the offset maps with the same multiplier), the
+four power metrics (mean power, mean absolute power and both costs of transport)
+are in complex-model watts (the model's own times the scheduled power factor),
+and the record gains ``amplitude_map`` [m/rad], ``power_factor`` and
+``inside_envelope``.
+
 A point whose simulation fails is returned with ``status = "failed"``, the
 metrics NaN and ``reason`` saying why; it never raises.
 
@@ -40,6 +48,7 @@ a worker builds each model once and reuses its integrator for every gait.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import threading
 import time
@@ -78,6 +87,37 @@ def _params(model: str, values: dict):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")        # c_n <= c_t is a legitimate sweep point
         return cls(n_links=int(values["n_links"]), **kw)
+
+
+#: the metrics proportional to the power (scaled by a schedule's power factor)
+_POWER_METRICS = ("mean_power", "mean_absolute_power", "cost_of_transport",
+                  "specific_cost_of_transport")
+_SCHEDULES: dict = {}       # per process: the loaded schedule of each sweep
+
+
+def _scheduled(s: dict, values: dict):
+    """``(params, gait, extra)`` of a point under a gait schedule: the schedule's
+    coefficients at the point's gait (the other coefficients the point's), the
+    control-oriented gait it maps to, and the record's extra entries."""
+    from ..calibration.schedule import GaitPoint, Schedule
+
+    key = json.dumps(s["schedule"], sort_keys=True)
+    if key not in _SCHEDULES:
+        _SCHEDULES.clear()
+        _SCHEDULES[key] = Schedule.from_dict(s["schedule"], "the sweep's schedule")
+    sched = _SCHEDULES[key]
+    point = GaitPoint(s["pattern"], values["alpha"], values["omega"], values["beta"])
+    sc = sched.coefficients(point, warn=False)
+    own = _params(s["model"], values)
+    params = sc.params.replace(mass=own.mass, link_length=own.link_length,
+                               current=own.current)
+    k = sc.amplitude_map
+    gait = Gait(s["pattern"], k * values["alpha"], values["omega"], values["beta"],
+                k * values["offset"])
+    inside = not sched.check_envelope(point, n_links=values["n_links"], kp=values["kp"],
+                                      kd=values["kd"], warn=False)
+    return params, gait, {"amplitude_map": k, "power_factor": sc.power_factor,
+                          "inside_envelope": inside}
 
 
 def nan_metrics() -> dict:
@@ -129,9 +169,12 @@ def _evaluate(s: dict) -> dict:
            "simulated_time": 0.0}
     try:
         model = get_model(s["model"], values["n_links"], s["options"])
-        params = _params(s["model"], values)
-        gait = Gait(s["pattern"], values["alpha"], values["omega"], values["beta"],
-                    values["offset"])
+        if s.get("schedule") is not None:
+            params, gait, extra = _scheduled(s, values)
+        else:
+            params, extra = _params(s["model"], values), None
+            gait = Gait(s["pattern"], values["alpha"], values["omega"], values["beta"],
+                        values["offset"])
         ctrl = JointPD(values["kp"], values["kd"], s["controller"])
         period = gait.period
         n_samples = int(round(s["periods"] * s["samples_per_period"]))
@@ -149,6 +192,10 @@ def _evaluate(s: dict) -> dict:
             robot_mass = values["n_links"] * values["mass"]
             out.update(trajectory_metrics(traj, period, s["average_periods"], robot_mass,
                                           s["steady_tol"]))
+            if extra is not None:          # the powers in complex-model watts
+                for k in _POWER_METRICS:
+                    out[k] = extra["power_factor"] * out[k]
+                out.update(extra)
     except Exception as err:        # a point never stops the sweep: say why it failed
         out["status"] = "failed"
         lines = str(err).strip().splitlines()

@@ -23,13 +23,46 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..gaits import PATTERNS
+from ..scenarios import PAPER_AMPLITUDE
 from .parameters import (GAIT_PARAMETERS, MODELS, base_values, canonical_name, check_value,
-                         inert_names, model_key, switch_options, sweepable_names, unit_of)
+                         inert_names, joint_layout, model_key, switch_options,
+                         sweepable_names, unit_of)
 
-__all__ = ["SweepSpec", "GAIT_PARAMETERS", "MODELS", "sweepable_names"]
+__all__ = ["SweepSpec", "GAIT_PARAMETERS", "MODELS", "SCHEDULED", "sweepable_names"]
 
 
-def _checked_grid(axes: dict, model: str, base: dict, options: dict) -> dict:
+#: the control-oriented coefficients a gait schedule sets
+SCHEDULED = ("c_t", "c_n", "mu_n", "lambda_1", "lambda_2", "lambda_3")
+
+
+def _value_check(model: str, scheduled: bool):
+    """:func:`.parameters.check_value`, with a schedule's alpha and offset checked
+    as the complex model's joint angles."""
+    if not scheduled:
+        return check_value
+
+    def check(model_, name, value, base, options):
+        if name in ("alpha", "offset"):
+            return check_value("complex", name, value, base, options)
+        return check_value(model_, name, value, base, options)
+    return check
+
+
+def _check_scheduled_names(names, n_links: int, grid: dict, random: dict, base: dict):
+    """Refuse what a schedule sets (its coefficients, another N)."""
+    clash = sorted(set(names) & set(SCHEDULED))
+    if clash:
+        raise ValueError(f"{', '.join(clash)}: the gait schedule sets these coefficients "
+                         f"at every point; they cannot be swept or fixed with it")
+    values = list(grid.get("n_links", ())) + list(random.get("n_links", ())) + (
+        [base["n_links"]] if "n_links" in base else [])
+    if any(int(v) != n_links for v in values):
+        raise ValueError(f"n_links: the gait schedule is calibrated for N = {n_links} "
+                         f"links; other N cannot be swept with it")
+
+
+def _checked_grid(axes: dict, model: str, base: dict, options: dict,
+                  check=check_value) -> dict:
     """The grid axes with canonical names and validated values (tuples)."""
     grid = {}
     for k, values in axes.items():
@@ -41,7 +74,7 @@ def _checked_grid(axes: dict, model: str, base: dict, options: dict) -> dict:
         vals = list(values)
         if len(vals) == 0:
             raise ValueError(f"grid axis {name!r} is empty: give at least one value")
-        vals = [check_value(model, name, v, base, options) for v in vals]
+        vals = [check(model, name, v, base, options) for v in vals]
         if len(set(vals)) != len(vals):
             raise ValueError(f"grid axis {name!r} repeats a value: {vals}")
         grid[name] = tuple(vals)
@@ -49,7 +82,7 @@ def _checked_grid(axes: dict, model: str, base: dict, options: dict) -> dict:
 
 
 def _checked_random(ranges: dict, grid: dict, model: str, base: dict,
-                    options: dict) -> dict:
+                    options: dict, check=check_value) -> dict:
     """The random ranges with canonical names and validated ``(low, high)``."""
     random = {}
     for k, rng in ranges.items():
@@ -62,8 +95,8 @@ def _checked_random(ranges: dict, grid: dict, model: str, base: dict,
         except (TypeError, ValueError):
             raise ValueError(f"random range of {name!r} must be (low, high), "
                              f"got {rng!r}") from None
-        low = check_value(model, name, low, base, options)
-        high = check_value(model, name, high, base, options)
+        low = check(model, name, low, base, options)
+        high = check(model, name, high, base, options)
         if not high > low:
             raise ValueError(f"random range of {name!r} must have high > low, "
                              f"got [{low}, {high}]")
@@ -98,6 +131,14 @@ class SweepSpec:
             ``current``).
         rtol, atol: integrator tolerances.
         solver: ``"idas"`` or ``"cvodes"``.
+        schedule: a gait schedule's tables (``Schedule.to_dict()``, the file of
+            ``snakeocp calibrate --schedule``) for the control-oriented model, or
+            None. With it ``alpha`` and ``offset`` are the complex model's joint
+            angles [rad] that each point stands for, the schedule gives the point's
+            coefficients and amplitude map (offsets map with the same multiplier),
+            and the powers are in complex-model watts (times the scheduled power
+            factor); the coefficients it sets (:data:`SCHEDULED`) cannot be swept
+            or fixed, and N is the schedule's.
     """
 
     model: str = "complex"
@@ -116,6 +157,7 @@ class SweepSpec:
     rtol: float = 1e-6
     atol: float = 1e-6
     solver: str = "idas"
+    schedule: dict | None = None
 
     def __post_init__(self):
         model = model_key(self.model)
@@ -123,16 +165,21 @@ class SweepSpec:
         object.__setattr__(self, "options", self._checked_settings(model))
         options = self.options
         base = base_values(model)
+        check = _value_check(model, self._checked_schedule(model, base))
         given_base = {canonical_name(k, model): v for k, v in self.base.items()}
         base.update(given_base)
         for k in list(given_base):
-            base[k] = check_value(model, k, base[k], base, options)
+            base[k] = check(model, k, base[k], base, options)
         object.__setattr__(self, "base", {k: base[k] for k in given_base})
 
         if not self.grid and not self.random:
             raise ValueError("a sweep needs at least one grid axis or random parameter")
-        grid = _checked_grid(self.grid, model, base, options)
-        random = _checked_random(self.random, grid, model, base, options)
+        grid = _checked_grid(self.grid, model, base, options, check)
+        random = _checked_random(self.random, grid, model, base, options, check)
+        if self.schedule is not None:
+            _check_scheduled_names(set(given_base) | set(grid) | set(random),
+                                   int(self.schedule["n_links"]), grid, random,
+                                   given_base)
         for name in grid:
             if name in given_base:
                 raise ValueError(f"{name!r} is both fixed in base and a grid axis")
@@ -154,6 +201,26 @@ class SweepSpec:
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "_resolved_base", base)
         object.__setattr__(self, "_draws", self._draw())
+
+    def _checked_schedule(self, model: str, base: dict) -> bool:
+        """Check the schedule (a round trip through the strict loader); with one the
+        default alpha is the complex model's 13.9 deg. Returns whether there is one."""
+        if self.schedule is None:
+            return False
+        from ..calibration.schedule import Schedule
+
+        if joint_layout(model).is_angle:
+            raise ValueError(f"a gait schedule sets the control-oriented model's "
+                             f"coefficients; it does not apply to the {model} model")
+        sched = Schedule.from_dict(json.loads(json.dumps(self.schedule)), "the schedule")
+        if self.pattern not in sched.envelope:
+            raise ValueError(f"the schedule has no envelope for the {self.pattern} pattern")
+        tables = sched.to_dict()
+        tables["metadata"] = {}       # design and validation: not needed by the points
+        object.__setattr__(self, "schedule", tables)
+        base["alpha"] = PAPER_AMPLITUDE["complex"]
+        base["n_links"] = sched.n_links
+        return True
 
     def _checked_settings(self, model: str) -> dict:
         """Validate the run settings; return the model options as booleans."""
@@ -256,7 +323,8 @@ class SweepSpec:
                 "average_periods": int(self.average_periods),
                 "samples_per_period": int(self.samples_per_period),
                 "steady_tol": float(self.steady_tol), "rtol": float(self.rtol),
-                "atol": float(self.atol), "solver": self.solver}
+                "atol": float(self.atol), "solver": self.solver,
+                **({} if self.schedule is None else {"schedule": self.schedule})}
 
     # ---------------------------------------------------------------- identity
     def to_dict(self) -> dict:
@@ -268,7 +336,9 @@ class SweepSpec:
                 "samples_per_period": self.samples_per_period,
                 "steady_tol": self.steady_tol, "controller": self.controller,
                 "options": dict(self.options), "rtol": self.rtol, "atol": self.atol,
-                "solver": self.solver}
+                "solver": self.solver,
+                # only with a schedule: older sweep files keep their fingerprints
+                **({} if self.schedule is None else {"schedule": self.schedule})}
 
     @classmethod
     def from_dict(cls, d: dict) -> "SweepSpec":
@@ -307,6 +377,8 @@ class SweepSpec:
         Args:
             name: a sweepable name.
         """
+        if self.schedule is not None and name in ("alpha", "offset"):
+            return "rad"          # the complex model's joint angle
         return unit_of(self.model, name)
 
     def values_of(self, name: str) -> list:
