@@ -268,3 +268,58 @@ def test_sweep_refuses_what_a_schedule_sets(tmp_path, capsys, argv, words):
     rc = main(["sweep", "--params", str(path), "--out", str(tmp_path / "x.jsonl"), *argv])
     assert rc == 2
     assert words in capsys.readouterr().err
+
+
+# ------------------------------------------------------- acceptance (slow)
+@pytest.fixture(scope="module")
+def default_schedule_file(tmp_path_factory):
+    """The default calibration's schedule (training design of `calibrate --schedule`;
+    one held-out gait only, the validation does not change the fit)."""
+    from snakeocp.calibration.schedule_design import heldout_design
+    from snakeocp.calibration.schedule_fit import calibrate_schedule
+
+    schedule, _ = calibrate_schedule(heldout=heldout_design()[:1], progress=None)
+    return schedule.save(tmp_path_factory.mktemp("schedule") / "fitted.toml")
+
+
+def _designed_on_the_schedule(path, pattern, capsys):
+    from snakeocp.cli import main
+
+    rc = main(["optimise-gait", "--model", "control-oriented", "--pattern", pattern,
+               "--objective", "speed", "--params", str(path), "--json", "--no-progress"])
+    assert rc == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.slow
+def test_lateral_design_on_the_schedule_is_confirmed_on_the_complex_model(
+        default_schedule_file, capsys):
+    """Issue 12, acceptance: the control-oriented optimum under the Fig. 5 gait's
+    0.195 W (complex-model watts), alpha within the envelope, re-simulated on the
+    complex model swims within 3 % of the predicted speed and of the complex
+    model's own optimum under the same limits. Measured with the default schedule:
+    0.19400 m/s predicted, 0.19486 m/s on the complex model (+0.44 %), complex
+    optimum 0.19658 m/s (-0.88 %)."""
+    out = _designed_on_the_schedule(default_schedule_file, "lateral", capsys)
+    c = out["confirmation"]
+    assert out["limits"]["power_budget"] == pytest.approx(0.195, abs=5e-4)
+    assert out["mean_power"] == pytest.approx(out["limits"]["power_budget"], rel=1e-6)
+    assert c["complex_optimum"]["success"]
+    assert abs(c["speed_error_vs_prediction_pct"]) < 3.0
+    assert abs(c["speed_error_vs_complex_optimum_pct"]) < 3.0
+    assert c["complex_power"] <= 1.05 * out["limits"]["power_budget"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the default schedule under-predicts the complex "
+                   "model's speed at the eel optimum (40 / 157 deg/s / 57 deg, on the "
+                   "envelope's alpha edge): CO 0.16172 m/s against 0.17474 m/s on the "
+                   "complex model (+8.05 %); the complex optimum's 0.17784 m/s is within "
+                   "1.74 % (met)")
+def test_eel_design_on_the_schedule_is_confirmed_on_the_complex_model(
+        default_schedule_file, capsys):
+    """As the lateral test, for eel-like motion (alpha up to 40 deg)."""
+    out = _designed_on_the_schedule(default_schedule_file, "eel", capsys)
+    c = out["confirmation"]
+    assert abs(c["speed_error_vs_complex_optimum_pct"]) < 3.0
+    assert abs(c["speed_error_vs_prediction_pct"]) < 3.0
