@@ -219,7 +219,8 @@ class _Run:
         inside = t_all[(t_all > ta + 1e-12) & (t_all < tb - 1e-12)]
         pts = np.concatenate([inside, [tb]])
         grid = tuple(np.round((pts - ta) / (tb - ta), 12))
-        keep = np.isin(pts, t_all)          # the segment end may not be an output time
+        keep = np.ones(pts.size, dtype=bool)    # the points inside are output times,
+        keep[-1] = bool(np.any(t_all == tb))    # the segment end may not be one
         F = segment_integrator(model, controller.kind, self.solver, grid, self.rtol,
                                self.atol, self.max_steps)
         args = integrator_inputs(model, controller, self.solver, x, g, self.p, ta, tb - ta)

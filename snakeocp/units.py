@@ -18,7 +18,6 @@ Units are SI strings that UDUNITS (and so CF readers) parse: ``m``, ``m/s``,
 from __future__ import annotations
 
 import datetime
-import importlib.metadata
 import re
 import shlex
 import sys
@@ -142,6 +141,8 @@ def split_csv_header(header: str) -> tuple[str, str]:
 
 
 def _package_version() -> str:
+    import importlib.metadata       # here: importing it costs more than a short run
+
     try:
         return importlib.metadata.version("snakeocp")
     except importlib.metadata.PackageNotFoundError:       # a source tree, not installed

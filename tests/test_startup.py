@@ -85,3 +85,25 @@ def test_batched_map_through_buffers_gives_the_map_call():
     assert [g.shape for g in got] == [(3, k), (1, k), (5, k)]
     for g, w in zip(got, want):
         assert np.array_equal(g, np.array(w))
+
+
+#: what a plain ``snakeocp simulate`` run does not need (plots, data frames, the
+#: solvers' helpers, and stdlib modules that cost milliseconds to import)
+NOT_AT_START = ("matplotlib", "xarray", "scipy", "dask", "control", "pandas", "netCDF4",
+                "tqdm", "importlib.metadata", "tomllib", "difflib", "socket", "subprocess",
+                "tempfile", "numpy.ma")
+
+
+def test_simulate_command_imports_only_what_it_needs():
+    """Importing the CLI and the simulate command (what ``snakeocp simulate`` loads
+    before it runs) leaves out every module of NOT_AT_START."""
+    import json
+    import subprocess
+    import sys
+
+    code = ("import json, sys, snakeocp.cli, snakeocp.cli.simulate; "
+            "print(json.dumps(sorted(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    loaded = set(json.loads(out))
+    assert not loaded & set(NOT_AT_START), sorted(loaded & set(NOT_AT_START))

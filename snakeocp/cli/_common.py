@@ -211,7 +211,8 @@ def joint_value(deg, value, default, *, model: str, option: str):
         model: the model's name; degrees are refused unless its joints are angles.
         option: the option's name without dashes, for the messages.
     """
-    joint = declared_model(model).joint
+    from ..models import joint_layout
+    joint = joint_layout(model)              # without building or reading a model
     if deg is not None and not joint.is_angle:
         raise ValueError(f"--{option}-deg: the {model} model's joint coordinates are in "
                          f"{joint.unit}, not an angle; give --{option} in {joint.unit}")

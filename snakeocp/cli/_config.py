@@ -27,11 +27,9 @@ named by an option that the run created or changed (inputs are left alone),
 from __future__ import annotations
 
 import argparse
-import difflib
 import json
 import math
 import sys
-import tomllib
 from pathlib import Path
 
 from ._settings import (OUTPUT_DESTS, settings_toml, snapshot_outputs, tomlable,
@@ -156,6 +154,7 @@ def _convert_scalar(a: argparse.Action, key: str, value):
             raise ConfigError(f"key '{key}' must be {_type_words(a)}, got {value!r}: "
                               f"{err}") from None
     if a.choices is not None and out not in a.choices:
+        import difflib
         close = difflib.get_close_matches(str(out), [str(c) for c in a.choices], n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ConfigError(f"key '{key}' must be one of "
@@ -214,6 +213,8 @@ def load_config(path, parser, command: str) -> tuple[dict, dict]:
         raise ConfigError(f"--config {path}: not UTF-8 text (a binary or UTF-16 file?)") from None
     except OSError as err:
         raise ConfigError(f"--config {path}: cannot be read: {err.strerror}") from None
+    import tomllib                  # here: only a run with --config reads TOML
+
     try:
         data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as err:
@@ -235,6 +236,7 @@ def load_config(path, parser, command: str) -> tuple[dict, dict]:
     for key, value in data.items():
         name = by_norm.get(key.replace("_", "-"), key)
         if name not in actions:
+            import difflib
             close = difflib.get_close_matches(name, names, n=1, cutoff=0.5)
             hint = f"; did you mean '{close[0]}'?" if close else ""
             raise ConfigError(f"unknown key '{key}' in {path} for 'snakeocp {command}'{hint} "

@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import socket
 import sys
 import threading
 
@@ -42,9 +41,7 @@ def hard_stop_on_sigint(label: str, grace: float = 1.0):
         yield
         return
     handled, done = threading.Event(), threading.Event()
-    reader, writer = socket.socketpair()
-    writer.setblocking(False)
-    reader.settimeout(0.2)
+    reader, writer = _wakeup_pair()
 
     def on_sigint(signum, frame):
         handled.set()
@@ -53,9 +50,7 @@ def hard_stop_on_sigint(label: str, grace: float = 1.0):
     def watch():
         while not done.is_set():
             try:
-                data = reader.recv(64)
-            except (TimeoutError, socket.timeout):
-                continue
+                data = reader.recv(64)           # blocks until a signal or the block's end
             except OSError:
                 return
             if not data:
@@ -84,9 +79,45 @@ def hard_stop_on_sigint(label: str, grace: float = 1.0):
         signal.signal(signal.SIGINT, previous)
         signal.set_wakeup_fd(old_fd)
         try:
-            writer.send(b"\0")     # wakes the watchdog now, not at its next 0.2 s poll
+            writer.send(b"\0")     # wakes the watchdog, which sees ``done`` and ends
         except OSError:
             pass
         thread.join(1.0)
         reader.close()
         writer.close()
+
+
+class _PipeEnd:
+    """One end of an ``os.pipe`` with the two socket methods the watchdog uses."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def recv(self, n: int) -> bytes:
+        return os.read(self.fd, n)
+
+    def send(self, data: bytes) -> int:
+        return os.write(self.fd, data)
+
+    def close(self) -> None:
+        try:
+            os.close(self.fd)
+        except OSError:
+            pass
+
+
+def _wakeup_pair():
+    """``(reader, writer)`` for :func:`signal.set_wakeup_fd`, the writer non-blocking:
+    a pipe on POSIX (importing ``socket`` costs a short command 4 ms), else a socket
+    pair (Windows takes only a socket)."""
+    if os.name == "posix":
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+        return _PipeEnd(r), _PipeEnd(w)
+    import socket
+    reader, writer = socket.socketpair()
+    writer.setblocking(False)
+    return reader, writer

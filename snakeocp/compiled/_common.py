@@ -8,9 +8,7 @@ import json
 import os
 import platform
 import shutil
-import subprocess
 import sys
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass
@@ -95,13 +93,17 @@ _COMPILER_IDS: dict[str, str] = {}
 
 
 def compiler_id(cc: str) -> str:
+    """What identifies the compiler in a cache key: its path, the file it resolves
+    to, that file's size and modification time (an upgrade changes them). Not
+    ``cc --version``: a process start costs 5-10 ms in every run that loads an entry."""
     if cc not in _COMPILER_IDS:
+        real = os.path.realpath(cc)
         try:
-            out = subprocess.run([cc, "--version"], capture_output=True, text=True,
-                                 timeout=30).stdout
-        except (OSError, subprocess.SubprocessError):
-            out = ""
-        _COMPILER_IDS[cc] = f"{cc} {out.splitlines()[0] if out else '?'}"
+            st = os.stat(real)
+            stamp = f"{st.st_size} {st.st_mtime_ns}"
+        except OSError:
+            stamp = "?"
+        _COMPILER_IDS[cc] = f"{cc} -> {real} {stamp}"
     return _COMPILER_IDS[cc]
 
 
@@ -150,6 +152,8 @@ def locked(path: Path):
 def build_library(src: str, cc: str, flags, folder: Path, lib: Path, meta: Path, key: str,
            info: dict) -> None:
     """Compile ``src`` into ``lib`` and write ``meta``, both atomically."""
+    import subprocess
+    import tempfile
     with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
         c_file, so_file = Path(tmp) / "f.c", Path(tmp) / "f.so"
         c_file.write_text(src)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from pathlib import Path
 
@@ -71,6 +70,8 @@ def compile_library(name: str, identity: str, write_source, *,
         return None
 
     def source() -> str:
+        import tempfile
+
         with tempfile.TemporaryDirectory(prefix="snakeocp-source-") as tmp:
             path = Path(tmp) / f"{name}.c"
             write_source(str(path))
