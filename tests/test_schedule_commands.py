@@ -199,6 +199,12 @@ def test_scheduled_optimum_checked_by_an_independent_simulation():
     assert U == pytest.approx(sol.mean_forward_velocity, rel=1e-4)
     assert sc.power_factor * P == pytest.approx(sol.mean_power, rel=1e-3)
     assert abs(sc.power_factor - 1) > 0.05        # the factor matters at this gait
+    # warm-started from itself (the decision's alpha read back from sol.schedule)
+    again = solve_gait(sol.problem, sol.transcription, warm_start=sol,
+                       resimulate_solution=False)
+    assert again.iterations < sol.iterations
+    assert again.mean_forward_velocity == pytest.approx(sol.mean_forward_velocity, rel=1e-7)
+    assert again.schedule["alpha_rad"] == pytest.approx(sol.schedule["alpha_rad"], rel=1e-7)
 
 
 @pytest.mark.parametrize("argv, words", [
