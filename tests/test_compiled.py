@@ -273,3 +273,34 @@ def test_compiled_integrator_is_bit_identical_to_the_vm_and_loads_from_the_cache
         assert np.array_equal(tr.x, vm.x) and np.array_equal(tr.t, vm.t)
     kinds = {row["kind"] for row in compiled.cache_info()["functions"]}
     assert "integrator" in kinds and all(r["valid"] for r in compiled.cache_info()["functions"])
+
+
+def test_compiled_monodromy_agrees_with_the_vm(cache, monkeypatch):
+    """The period map's forward sensitivities run on the compiled DAE (its
+    Jacobian from the library): same orbit and Floquet moduli as the VM's own
+    derivatives, to far below the shooting tolerance (control-oriented, N = 4)."""
+    from snakeocp.analysis import find_periodic_orbit
+    from snakeocp.gaits import Gait, JointPD
+    from snakeocp.models import make_model
+    from snakeocp.params import paper_params
+
+    monkeypatch.setenv("SNAKEOCP_COMPILE_EAGER", "1")
+    gait = Gait("lateral", amplitude=0.04, frequency=2.0, phase_shift=0.7)
+
+    def orbit():
+        compiled.REPORTS.clear()
+        model = make_model("control-oriented", paper_params("control-oriented", 4))
+        o = find_periodic_orbit(model, gait, JointPD(), tol=1e-9, integrator_tol=1e-10)
+        return o, {r.action for r in compiled.REPORTS if r.name.endswith("_acceleration")}
+
+    compiled.set_enabled(False)
+    vm, _ = orbit()
+    compiled.set_enabled(True)
+    co, actions = orbit()
+    assert "compiled" in actions and actions <= {"compiled", "loaded"}
+    assert vm.success and co.success
+    assert np.allclose(co.reduced_state, vm.reduced_state, rtol=0, atol=1e-9)
+    moduli = [np.sort([f["modulus"] for f in o.floquet]) for o in (vm, co)]
+    assert np.max(np.abs(moduli[0] - moduli[1])) < 1e-9
+    assert np.allclose(co.monodromy, vm.monodromy, rtol=1e-7, atol=1e-9)
+    assert max(moduli[0]) > 0.1         # a nontrivial spectrum, not all zeros

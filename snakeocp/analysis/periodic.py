@@ -120,8 +120,19 @@ def _period_functions(model: Model, kind: str, tol: float):
 
 
 def _build_period_functions(model: Model, kind: str, tol: float):
+    """The period map on the compiled DAE (its forward sensitivities use the
+    compiled Jacobian); on CasADi's virtual machine where that cannot be built."""
+    try:
+        F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000)
+        return _period_functions_of(model, F)
+    except RuntimeError:            # a derivative the compiled DAE does not carry
+        F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000,
+                               differentiable=True)
+        return _period_functions_of(model, F)
+
+
+def _period_functions_of(model: Model, F: ca.Function) -> dict:
     ng = N_GAIT_PARAMS + model.n_links - 1
-    F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000, differentiable=True)
 
     n_r = model.n_reduced
     y = ca.MX.sym("y", model.n_x)

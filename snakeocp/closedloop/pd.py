@@ -216,10 +216,11 @@ def segment_integrator(model: Model, kind: str, solver: str, grid: tuple[float, 
         grid: output points in normalised time, increasing, in (0, 1].
         rtol, atol: integrator tolerances.
         max_steps: most steps per output interval.
-        differentiable: the caller differentiates the integrator (sensitivities,
-            e.g. a monodromy matrix). The compiled integrator of
-            :func:`snakeocp.compiled.integrator` would JIT-compile its sensitivity
-            integrators anew in every process, so these run on the VM.
+        differentiable: build it on CasADi's virtual machine, whose DAE has
+            derivatives of every order. The compiled DAE of
+            :func:`snakeocp.compiled.integrator` carries its first derivatives
+            (enough for forward sensitivities, e.g. a monodromy matrix, see
+            :mod:`snakeocp.analysis.periodic`), not the derivatives of its Jacobian.
     """
     _check_kind(kind)
     if solver not in SOLVERS:
