@@ -26,6 +26,10 @@ __all__ = ["frame_indices", "animate",
 ANIMATION_FORMATS = (".gif", ".mp4")
 
 
+#: the most frames an animation may have (a 10 min video at 240 frames/s is 144000)
+MAX_FRAMES = 200_000
+
+
 def frame_indices(t: np.ndarray, *, fps: float, speedup: float,
                   t_start: float | None = None, t_end: float | None = None) -> np.ndarray:
     """Sample indices shown in the frames: one frame every ``speedup / fps``
@@ -49,6 +53,11 @@ def frame_indices(t: np.ndarray, *, fps: float, speedup: float,
         raise ValueError(f"t_start and t_end must satisfy {t[0]:g} <= t_start < t_end <= "
                          f"{t[-1]:g} s (the trajectory's span), got [{a:g}, {b:g}]")
     step = speedup / fps
+    n_frames = (b - a) / step + 1
+    if not n_frames <= MAX_FRAMES:
+        raise ValueError(f"{b - a:g} s at fps {fps:g} and speedup {speedup:g} make "
+                         f"{n_frames:.3g} frames, more than {MAX_FRAMES}; lower fps or "
+                         "raise speedup")
     times = a + step * np.arange(int(np.floor((b - a) / step + 1e-9)) + 1)
     idx = np.clip(np.searchsorted(t, times), 0, t.size - 1)
     prev = np.clip(idx - 1, 0, t.size - 1)

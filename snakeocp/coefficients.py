@@ -21,11 +21,12 @@ names the key.
 from __future__ import annotations
 
 import json
+import math
 import tomllib
 from dataclasses import fields
 from pathlib import Path
 
-from .params import params_class
+from .params import canonical_model_name, check_finite, params_class
 
 __all__ = ["load_coefficient_file", "load_params", "save_coefficient_file"]
 
@@ -118,25 +119,78 @@ def load_params(path, model: str, n_links: int = 10, *, required_n_links: int | 
 
 
 def save_coefficient_file(path, model: str, coefficients: dict, **extra) -> Path:
-    """Write ``coefficients`` (and extra metadata) as JSON or TOML by suffix.
+    """Write ``coefficients`` (and extra metadata) as JSON or TOML by suffix, in the
+    layout :func:`load_params` reads: what it would refuse (an unknown key, a value
+    out of range, a wrong type) is refused here, before anything is written.
 
     Args:
         path: the file to write (.toml or .json).
-        model: the model's name, stored as ``model``.
+        model: the model's name, stored as ``model`` (aliases as in
+            :func:`~snakeocp.params.canonical_model_name`).
         coefficients: the ``[coefficients]`` table.
-        **extra: further top-level keys (JSON-serialisable values).
+        **extra: further top-level keys (numbers, strings, booleans and lists of
+            them).
     """
     path = Path(path)
-    data = {"model": model, "coefficients": dict(coefficients), **extra}
+    if path.suffix.lower() not in (".json", ".toml"):
+        raise ValueError(f"coefficient file must end in .toml or .json, got {path.name}")
+    model = canonical_model_name(model) or model
+    table = _checked_table(model, coefficients)
+    for k, v in extra.items():
+        if k in ("model", "coefficients") or not _plain(v):
+            raise ValueError(f"extra key {k!r}: must be a new name whose value is a number, "
+                             f"string, boolean or a list of them, got {v!r}")
+    data = {"model": model, "coefficients": table, **extra}
     if path.suffix.lower() == ".json":
         path.write_text(json.dumps(data, indent=2) + "\n")
-    elif path.suffix.lower() == ".toml":
-        lines = [f'model = "{model}"']
-        for k, v in extra.items():
-            lines.append(f"{k} = {json.dumps(v)}")
-        lines.append("[coefficients]")
-        lines += [f"{k} = {float(v)!r}" for k, v in coefficients.items()]
-        path.write_text("\n".join(lines) + "\n")
     else:
-        raise ValueError(f"coefficient file must end in .toml or .json, got {path.name}")
+        lines = [f"{k} = {_toml(v)}" for k, v in data.items() if k != "coefficients"]
+        lines.append("[coefficients]")
+        lines += [f"{k} = {_toml(v)}" for k, v in table.items()]
+        path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def _plain(v) -> bool:
+    if isinstance(v, (list, tuple)):
+        return all(_plain(x) and not isinstance(x, (list, tuple)) for x in v)
+    return isinstance(v, (bool, int, str)) or (isinstance(v, float) and math.isfinite(v))
+
+
+def _toml(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v)
+    return json.dumps(v)            # an int, or a string (a TOML basic string)
+
+
+def _checked_table(model: str, coefficients) -> dict:
+    """The table as :func:`load_params` would take it (ValueError naming the key)."""
+    if not isinstance(coefficients, dict):
+        raise TypeError(f"coefficients must be a dict of name: value, got "
+                        f"{type(coefficients).__name__}")
+    cls = params_class(model)
+    allowed = {f.name for f in fields(cls)}
+    table, values = {}, {}
+    for key, val in coefficients.items():
+        if key not in allowed | _EXTRA_KEYS:
+            raise ValueError(f"unknown coefficient {key!r} for the {model} model; "
+                             f"allowed: {sorted(allowed | _EXTRA_KEYS)}")
+        if key == "n_links":
+            if isinstance(val, bool) or int(val) != val or val < 2:
+                raise ValueError(f"'n_links' must be an integer >= 2, got {val!r}")
+            table[key] = int(val)
+        elif key == "current":
+            if not isinstance(val, (list, tuple)) or len(val) != 2:
+                raise ValueError(f"'current' must be two numbers (V_x, V_y) in m/s, "
+                                 f"got {val!r}")
+            table[key] = [check_finite(f"current[{i}]", v) for i, v in enumerate(val)]
+        else:
+            table[key] = check_finite(f"coefficient {key!r}", val)
+        if key not in _EXTRA_KEYS:
+            values[key] = tuple(table[key]) if key == "current" else table[key]
+    cls.paper(values.get("n_links", 10)).replace(**values)      # the ranges load_params checks
+    return table

@@ -52,7 +52,13 @@ def check_finite(name: str, value: float) -> float:
         name: the parameter's name, as the message shows it.
         value: the number to check.
     """
-    value = float(value)
+    if isinstance(value, (bool, str, bytes)):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__} {value!r}")
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__} "
+                        f"{value!r}") from None
     if not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     return value

@@ -128,8 +128,8 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
         params: model coefficients: None (the model's preset), a params dataclass
             or a vector in ``model.param_names`` order.
         solver: ``"idas"`` (default) or ``"cvodes"``.
-        rtol, atol: integrator tolerances (> 0).
-        max_steps: most integrator steps per output interval.
+        rtol, atol: integrator tolerances (rtol in (0, 1), atol in [1e-20, 1)).
+        max_steps: most integrator steps per output interval (>= 1).
         progress: called as ``progress(t_reached, t_final)`` after each segment.
         raise_on_failure: when the integrator fails, raise :class:`SimulationError`
             (default :data:`snakeocp.status.RAISE_ON_FAILURE`; its ``trajectory``
@@ -150,11 +150,7 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
             for a caller that saves them.
     """
     controller = controller or JointPD()
-    if solver not in SOLVERS:
-        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
-    for name, tol in (("rtol", rtol), ("atol", atol)):
-        if not (math.isfinite(tol) and 0 < tol < 1):
-            raise ValueError(f"{name} must be in (0, 1), got {tol!r}")
+    _check_arguments(model, gait, controller, solver, rtol, atol, max_steps)
     t_all = _validate_timepts(timepts)
     p = model.params_vector(params)
     x = np.zeros(model.n_x) if x0 is None else np.asarray(x0, dtype=float).ravel()
@@ -170,6 +166,34 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
     if status is Status.INTERRUPTED:
         raise SimulationInterrupted(message, traj)
     return check_result(traj, raise_on_failure, SimulationError)
+
+
+#: the smallest absolute tolerance taken: below it IDAS's error weights overflow and
+#: a run crawls for ever (atol = 1e-200 made no progress in 60 s)
+MIN_ATOL = 1e-20
+
+
+def _check_arguments(model, gait, controller, solver, rtol, atol, max_steps) -> None:
+    """TypeError/ValueError naming the argument of :func:`simulate` that is wrong."""
+    for name, value, kind in (("model", model, Model), ("gait", gait, Gait),
+                              ("controller", controller, JointPD)):
+        if not isinstance(value, kind):
+            hint = (" (build one with snakeocp.make_model)" if name == "model" else "")
+            raise TypeError(f"{name} must be a {kind.__name__}, got "
+                            f"{type(value).__name__} {value!r}{hint}")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    for name, tol, low in (("rtol", rtol, 0.0), ("atol", atol, MIN_ATOL)):
+        if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)):
+            raise TypeError(f"{name} must be a number, got {tol!r}")
+        inside = (0 < tol < 1) if low == 0 else (low <= tol < 1)
+        if not (math.isfinite(tol) and inside):
+            bracket = "(0, 1)" if low == 0 else f"[{low:g}, 1)"
+            raise ValueError(f"{name} must be in {bracket}, got {tol!r}")
+    if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)):
+        raise TypeError(f"max_steps must be an integer, got {max_steps!r}")
+    if max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps}")
 
 
 class _Run:

@@ -39,7 +39,7 @@ CASES = {
                       {"max-amplitude-deg", "max-actuator", "speed", "params"},
                       {"power-budget", "max-amplitude"}),
     "sweep": (["sweep", "--model", CO, "--grid", "alpha=0.03,0.04", "--periods", "5"],
-              "s.jsonl", {"random", "set", "scheduler", "netcdf", "heatmap", "pareto",
+              "s.jsonl", {"random", "set", "scheduler", "netcdf", "export", "heatmap", "pareto",
                         "params"},
               {"workers"}),
     "animate": (["animate", "--model", CO, "--t-final", "1.5", "--fps", "2", "--dpi", "30"],

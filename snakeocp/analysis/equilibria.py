@@ -30,6 +30,7 @@ import numpy as np
 import scipy.linalg
 
 from ..models.base import Model
+from ..params import check_finite, check_nonnegative
 from .linearise import linearise, linearise_closed_loop
 
 __all__ = ["straight_state", "StraightAnalysis", "analyse_straight", "finite_horizon_gramian",
@@ -190,17 +191,25 @@ def analyse_straight(model: Model, params=None, *, forward_velocity: float = 0.1
         kp, kd: the gains of the joint PD (41).
         horizon: horizon of the controllability Gramian [s].
     """
-    if not np.isfinite(forward_velocity):
-        raise ValueError(f"forward_velocity must be finite, got {forward_velocity!r}")
-    if not horizon > 0:
+    if not isinstance(model, Model):
+        raise TypeError(f"model must be a Model (snakeocp.make_model), got "
+                        f"{type(model).__name__} {model!r}")
+    forward_velocity = check_finite("forward_velocity", forward_velocity)
+    kp, kd = check_nonnegative("kp", kp), check_nonnegative("kd", kd)
+    if not check_finite("horizon", horizon) > 0:
         raise ValueError(f"horizon must be > 0 s, got {horizon!r}")
     res = StraightAnalysis(model.name, float(forward_velocity), kp, kd)
     for label, U in (("rest", 0.0), ("moving", float(forward_velocity))):
         x = straight_state(model, U)
-        ol = linearise(model, x, None, params, balance=True)
-        cl = linearise_closed_loop(model, x, params, kp=kp, kd=kd, balance=True)
-        for kind, sys in (("open_loop", ol), ("closed_loop", cl)):
-            w = np.linalg.eigvals(sys.A)
-            res.eigenvalues[f"{label}_{kind}"] = w[np.argsort(-w.real)]
-        res.controllability[label] = shape_controllability(model, ol.A, ol.B, horizon)
+        try:
+            ol = linearise(model, x, None, params, balance=True)
+            cl = linearise_closed_loop(model, x, params, kp=kp, kd=kd, balance=True)
+            for kind, sys in (("open_loop", ol), ("closed_loop", cl)):
+                w = np.linalg.eigvals(sys.A)
+                res.eigenvalues[f"{label}_{kind}"] = w[np.argsort(-w.real)]
+            res.controllability[label] = shape_controllability(model, ol.A, ol.B, horizon)
+        except np.linalg.LinAlgError as err:
+            raise ValueError(f"the straight motion at forward_velocity = {U!r} m/s (kp = "
+                             f"{kp!r}, kd = {kd!r}) cannot be analysed: {err} (a non-finite "
+                             "linearisation; give physical values)") from None
     return res

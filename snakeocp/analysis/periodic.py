@@ -345,7 +345,7 @@ def find_periodic_orbit(model: Model, gait: Gait, controller: JointPD | None = N
         warmup_periods: simulate this many periods from the guess first.
         tol: stop when ``||P(r) - r||_inf < tol``.
         max_iter: Newton iterations before giving up.
-        integrator_tol: IDAS relative and absolute tolerance.
+        integrator_tol: IDAS relative and absolute tolerance, in [1e-20, 1).
         samples: points per period for the mean forward velocity.
         verbose: called with ``(iteration, residual)`` after each evaluation.
         raise_on_failure: when the search fails (no convergence, a singular
@@ -364,6 +364,8 @@ def find_periodic_orbit(model: Model, gait: Gait, controller: JointPD | None = N
     for name, val in (("tol", tol), ("integrator_tol", integrator_tol)):
         if not (0 < val < 1):
             raise ValueError(f"{name} must be in (0, 1), got {val!r}")
+    if integrator_tol < 1e-20:          # IDAS's error weights overflow below (as simulate)
+        raise ValueError(f"integrator_tol must be in [1e-20, 1), got {integrator_tol!r}")
     if int(max_iter) < 1:
         raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
     p = model.params_vector(params)

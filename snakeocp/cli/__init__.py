@@ -21,6 +21,7 @@ import sys
 from ._config import ConfigError, add_config_option, parse_command, write_settings
 from ._interrupt import hard_stop_on_sigint
 from ._output import check_outputs
+from ..status import SolveFailure
 
 from .. import __version__
 
@@ -106,6 +107,9 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError) as err:
         print(f"snakeocp {args.command}: error: {err}", file=sys.stderr)
         return 2
+    except SolveFailure as err:     # a run that failed (exit 1), not a bug
+        print(f"snakeocp {args.command}: the run failed: {err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt as err:
         words = f": {err}" if str(err) else ""
         print(f"snakeocp {args.command}: interrupted{words}", file=sys.stderr)

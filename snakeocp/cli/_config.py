@@ -316,6 +316,7 @@ def parse_command(parser: argparse.ArgumentParser, command: str, argv: list[str]
         if given or a.dest in file_values:
             chosen.add(a.dest)
         if given:
+            _check_finite(a, name, val)
             raw = _raw_from_cli(a, val, cli_raw.get(a.dest, []))
         elif a.dest in file_values:
             val, raw = file_values[a.dest], file_raw[name]
@@ -335,6 +336,17 @@ def parse_command(parser: argparse.ArgumentParser, command: str, argv: list[str]
     ns.given_options = frozenset(chosen)    # set on the command line or in the file
     return ns, {"settings": settings, "config": known.config,
                 "before": snapshot_outputs(ns, actions)}
+
+
+def _check_finite(a: argparse.Action, name: str, val) -> None:
+    """A number on the command line must be finite, as in a file (NaN or inf would
+    reach the models and solvers); ConfigError naming the option."""
+    if a.type is not float:
+        return
+    items = val if isinstance(val, (list, tuple)) else [val]
+    for v in (y for x in items for y in (x if isinstance(x, (list, tuple)) else [x])):
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ConfigError(f"--{name} must be a finite number, got {v!r}")
 
 
 def _raw_from_cli(a, val, strings):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..params import MODEL_NAMES
 from ._common import Progress, add_json_flag, check_validity, emit_json, info, record_resolved
-from ._output import Output, atomic_write
+from ._output import Output, atomic_write, partial_path
 from .simulate import add_gait_arguments, resolve_run
 
 #: gait options whose unit depends on the model (rad or m): not allowed with --both
@@ -90,6 +90,20 @@ def _simulate(args, model_name, path=None):
 OUTPUTS = {"out": Output((".gif", ".mp4"), create_parents=True)}
 
 
+def _check_sizes(args) -> None:
+    """Refuse frame rates, sizes and snapshot times out of range (before simulating)."""
+    for name, value, lo, hi in (("--fps", args.fps, 0.0, 240.0),
+                                ("--speedup", args.speedup, 0.0, 1e6),
+                                ("--dpi", args.dpi, 0.0, 1200.0)):
+        if not (math.isfinite(value) and lo < value <= hi):
+            raise ValueError(f"{name} must be in ({lo:g}, {hi:g}], got {value!r}")
+    for ts in args.snapshot or []:
+        if not math.isfinite(ts) or ts < 0:
+            raise ValueError(f"--snapshot must be a time >= 0 s, got {ts!r}")
+    if args.view < 0:
+        raise ValueError(f"--view must be >= 0 m, got {args.view}")
+
+
 def run(args) -> int:
     """Simulate, animate and write the animation (and snapshots); returns the exit status.
 
@@ -122,21 +136,18 @@ def run(args) -> int:
         raise ValueError("give --model (complex or control-oriented) or --both")
     else:
         models = [args.model]
-    for name, value, lo, hi in (("--fps", args.fps, 0.0, 240.0),
-                                ("--speedup", args.speedup, 0.0, 1e6),
-                                ("--dpi", args.dpi, 0.0, 1200.0)):
-        if not (math.isfinite(value) and lo < value <= hi):
-            raise ValueError(f"{name} must be in ({lo:g}, {hi:g}], got {value!r}")
-    for ts in args.snapshot or []:
-        if not math.isfinite(ts) or ts < 0:
-            raise ValueError(f"--snapshot must be a time >= 0 s, got {ts!r}")
-    if args.view < 0:
-        raise ValueError(f"--view must be >= 0 m, got {args.view}")
+    _check_sizes(args)
     path = None
     if args.path or args.guidance:
         from .follow_path import path_argument
         path = path_argument(args.path or "line")
     trajs = [_simulate(args, m, path) for m in models]
+    if not all(t.success for t in trajs):          # a failed run goes beside the asked name
+        if any(len(t.t) < 2 for t in trajs):
+            info("snakeocp animate: the simulation failed before its second sample; "
+                 "nothing to animate, nothing written")
+            return 1
+        out = partial_path(out)
     fig, anim = animate(trajs, fps=args.fps, speedup=args.speedup, t_start=args.t_start,
                         t_end=args.t_end, view=args.view or None, dpi=args.dpi, path=path,
                         title=f"scenario {args.scenario}" if args.scenario else "")

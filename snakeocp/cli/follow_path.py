@@ -8,7 +8,7 @@ import numpy as np
 
 from ._common import (add_json_flag, check_validity, emit_json, given, info, model_params,
                       record_resolved)
-from ._output import Output, atomic_write
+from ._output import Output, atomic_write, partial_path
 from ._schedule import load_schedule_arg
 
 #: the files this command writes (checked before the run, see snakeocp.cli._output)
@@ -95,6 +95,8 @@ def path_argument(text: str):
 
 
 def _check(args) -> None:
+    from .simulate import check_run_size
+
     if args.lookahead is not None and not args.lookahead > 0:
         raise ValueError(f"--lookahead must be > 0 m, got {args.lookahead}")
     if args.sigma is not None and not args.sigma >= 0:
@@ -103,6 +105,9 @@ def _check(args) -> None:
         raise ValueError("--sigma is the integral gain of --guidance ilos")
     if not (math.isfinite(args.t_final) and args.t_final > 0):
         raise ValueError(f"--t-final must be > 0 s, got {args.t_final}")
+    if not args.dt > 0:
+        raise ValueError(f"--dt must be > 0 s, got {args.dt}")
+    check_run_size(args.t_final, args.dt, args.links)
     if not 0 < args.offset_limit_deg < 90:
         raise ValueError(f"--offset-limit-deg must be in (0, 90), got {args.offset_limit_deg}")
 
@@ -165,11 +170,12 @@ def run(args) -> int:
         out["schedule"] = scheduled
     if args.stability:
         out["floquet_multipliers"] = _stability(args, setup, law, path, res, find_path_orbit)
-    if args.out:
-        with atomic_write(args.out) as tmp:
+    if args.out:                     # a failed run goes beside the asked name, never under it
+        target = args.out if res.success else partial_path(args.out)
+        with atomic_write(target) as tmp:
             res.to_csv(tmp)
-        out["output_file"] = str(args.out)
-        info(f"wrote {args.out}")
+        out["output_file" if res.success else "partial_file"] = str(target)
+        info(f"wrote {target}" + ("" if res.success else " (the run failed: partial result)"))
     if not res.success:
         info(f"warning: {res.message}")
     if args.json:

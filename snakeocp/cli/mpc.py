@@ -8,7 +8,7 @@ import time
 
 from ._common import (add_json_flag, check_validity, emit_json, given, info, model_params,
                       record_resolved)
-from ._output import Output, atomic_write
+from ._output import Output, atomic_write, partial_path
 
 #: the files this command writes (checked before the run, see snakeocp.cli._output)
 OUTPUTS = {"out": Output((".csv",))}
@@ -83,6 +83,18 @@ def _check(args) -> None:
         raise ValueError(f"--horizon must be > 0 s, got {args.horizon}")
     if args.links < 2:
         raise ValueError(f"--links must be an integer >= 2, got {args.links}")
+    horizon = 3.0 if args.horizon is None else args.horizon     # about one gait period
+    if horizon * args.rate > MAX_STAGES:
+        raise ValueError(f"--horizon {horizon:g} s at --rate {args.rate:g} Hz is "
+                         f"{horizon * args.rate:.3g} stages, more than {MAX_STAGES}")
+    if not 1 <= args.t_final * args.rate <= MAX_STEPS:
+        raise ValueError(f"--t-final {args.t_final:g} s at --rate {args.rate:g} Hz is "
+                         f"{args.t_final * args.rate:.3g} control steps; give 1 to "
+                         f"{MAX_STEPS}")
+
+
+#: the most prediction stages and closed-loop steps one run takes
+MAX_STAGES, MAX_STEPS = 2000, 1_000_000
 
 
 def run(args) -> int:
@@ -127,11 +139,12 @@ def run(args) -> int:
                settings=res.settings.to_dict(), wall_time=time.perf_counter() - t0)
     if schedule is not None:
         out["schedule"] = schedule
-    if args.out:
-        with atomic_write(args.out) as tmp:
+    if args.out:                     # a failed run goes beside the asked name, never under it
+        target = args.out if res.success else partial_path(args.out)
+        with atomic_write(target) as tmp:
             res.to_csv(tmp)
-        out["output_file"] = str(args.out)
-        info(f"wrote {args.out}")
+        out["output_file" if res.success else "partial_file"] = str(target)
+        info(f"wrote {target}" + ("" if res.success else " (the run failed: partial result)"))
     if not res.success:
         info(f"warning: {res.message}")
     if args.json:

@@ -194,8 +194,9 @@ def check_run_size(t_final: float, dt: float, n_links: int) -> None:
     need = samples * (10 * n_links + 40) * 8
     have = _memory_bytes()
     if need > have / 2:
-        raise ValueError(f"--t-final {t_final:g} s at --dt {dt:g} s: {samples:.3g} output "
-                         f"samples, about {_size_words(need)} of memory, more than half of "
+        raise ValueError(f"--t-final {t_final:g} s at --dt {dt:g} s with --links "
+                         f"{n_links}: {samples:.3g} output samples, about "
+                         f"{_size_words(need)} of memory, more than half of "
                          f"this machine's {_size_words(have)}; shorten --t-final or "
                          f"widen --dt")
 

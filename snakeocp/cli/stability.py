@@ -60,6 +60,10 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+#: the most warm-up periods taken (each is one simulated gait period before shooting)
+MAX_WARMUP_PERIODS = 10_000
+
+
 def _gait_and_params(args, ctrl):
     """``(gait, params, schedule details or None)``: with a gait schedule in
     ``--params``, ``--alpha-deg`` is the complex-model gait the run stands for."""
@@ -93,8 +97,9 @@ def run(args) -> int:
         raise ValueError(f"--links must be an integer >= 2, got {args.links}")
     if args.max_iter < 1:
         raise ValueError(f"--max-iter must be >= 1, got {args.max_iter}")
-    if args.warmup_periods < 0:
-        raise ValueError(f"--warmup-periods must be >= 0, got {args.warmup_periods}")
+    if not 0 <= args.warmup_periods <= MAX_WARMUP_PERIODS:
+        raise ValueError(f"--warmup-periods must be in [0, {MAX_WARMUP_PERIODS}], got "
+                         f"{args.warmup_periods}")
     ctrl = JointPD(args.kp, args.kd, "acceleration")
     gait, params, scheduled = _gait_and_params(args, ctrl)
     model = make_model(args.model, params)

@@ -34,6 +34,7 @@ from ._output import IMAGE_SUFFIXES, Output, atomic_write, check_outputs
 #: the files this command writes (checked before the run, see snakeocp.cli._output);
 #: --out is the resumable store, appended to point by point
 OUTPUTS = {"out": Output((".jsonl",), kind="store"), "netcdf": Output((".nc",)),
+           "export": Output((".csv", ".parquet")),
            "pareto": Output(IMAGE_SUFFIXES)}
 
 _DEG = ("alpha", "omega", "beta", "offset")
@@ -90,12 +91,18 @@ def parse_grid(texts, model: str) -> dict:
             if count != int(count) or count < 1:
                 raise ValueError(f"--grid {name}: COUNT must be an integer >= 1, got "
                                  f"{parts[2]!r}")
+            if count > MAX_POINTS:              # refused before the values are made
+                raise ValueError(f"--grid {name}: COUNT {parts[2]} is more than "
+                                 f"{MAX_POINTS:,} points")
             vals = np.linspace(a, b, int(count)).tolist()
         else:
             vals = [_number(z, "--grid", name) for z in values.split(",") if z.strip()]
         if name in grid:
             raise ValueError(f"--grid {name} given twice")
         grid[name] = [v * factor for v in vals] if factor != 1.0 else vals
+    total = math.prod(len(v) for v in grid.values())
+    if total > MAX_POINTS:
+        raise ValueError(f"--grid: {total:,} points, more than {MAX_POINTS:,} per sweep")
     return grid
 
 
@@ -192,6 +199,10 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, metavar="FILE.jsonl",
                    help="result file, written point by point; an existing one is resumed")
     p.add_argument("--netcdf", metavar="FILE.nc", help="also write the labelled results")
+    p.add_argument("--export", metavar="FILE.csv|FILE.parquet",
+                   help="also write a table, one row per finished point (swept values, "
+                        "status, metrics; CSV headers carry the units), for pandas and "
+                        "spreadsheets")
     p.add_argument("--heatmap", action="append", metavar="METRIC:X:Y=FILE",
                    help="heat map of METRIC over swept X and Y (repeatable); metrics "
                         "as in the result file, e.g. mean_forward_velocity [m/s], "
@@ -309,17 +320,11 @@ def run(args) -> int:
         args: the parsed (and configuration-resolved) command-line arguments.
     """
     from ..sweeps import run_sweep
-    from ..sweeps.plots import check_heatmap_axes
     from ..sweeps.summary import failure_reasons, fastest_point
 
     spec = build_spec(args)
-    heatmaps = []           # (metric, x, y, file), checked before the sweep runs
-    for target, path in [_plot_target(h, "--heatmap") for h in args.heatmap or []]:
-        parts = target.split(":")
-        if len(parts) != 3:
-            raise ValueError(f"--heatmap must be METRIC:X:Y=FILE, got {target!r}")
-        check_heatmap_axes(spec, *parts)
-        heatmaps.append((*parts, path))
+    heatmaps = _heatmaps(args, spec)      # (metric, x, y, file), checked before the sweep
+    _check_export(args.export)
     check_outputs(args, {"heatmap": Output(IMAGE_SUFFIXES), **OUTPUTS},
                   values={"heatmap": [h[-1] for h in heatmaps]})
     if spec.schedule is None:
@@ -353,11 +358,43 @@ def run(args) -> int:
     if failures:
         summary["failure_reasons"] = failures
         info(f"{res.failed} points failed; first reason: {failures[0]}")
+    _write_files(args, ds, heatmaps, summary)
+    if args.json:
+        emit_json(summary)
+    else:
+        info(f"{res.computed} points computed, {res.reused} reused, {res.failed} failed, "
+             f"{summary['steady']} steady; {res.wall_time:.1f} s on {res.workers} "
+             f"{res.executor} worker(s)")
+    return 0
+
+
+def _heatmaps(args, spec) -> list:
+    """``(metric, x, y, file)`` of every ``--heatmap``, checked against the spec."""
+    from ..sweeps.plots import check_heatmap_axes
+
+    heatmaps = []
+    for target, path in [_plot_target(h, "--heatmap") for h in args.heatmap or []]:
+        parts = target.split(":")
+        if len(parts) != 3:
+            raise ValueError(f"--heatmap must be METRIC:X:Y=FILE, got {target!r}")
+        try:
+            check_heatmap_axes(spec, *parts)
+        except ValueError as err:
+            raise ValueError(f"--heatmap {target}: {err}") from None
+        heatmaps.append((*parts, path))
+    return heatmaps
+
+
+def _write_files(args, ds, heatmaps, summary) -> None:
+    """The --netcdf, --export, --heatmap and --pareto files (each atomically)."""
     if args.netcdf:
         with atomic_write(args.netcdf) as tmp:
             ds.to_netcdf(tmp, engine="scipy")
         summary["netcdf"] = args.netcdf
         info(f"wrote {args.netcdf}")
+    if args.export:
+        _export(ds, args.export)
+        summary["export"] = args.export
     if heatmaps or args.pareto:
         import matplotlib
         matplotlib.use("Agg")
@@ -372,10 +409,28 @@ def run(args) -> int:
             with atomic_write(args.pareto) as tmp:
                 fig.savefig(tmp, dpi=120, bbox_inches="tight")
             info(f"wrote {args.pareto}")
-    if args.json:
-        emit_json(summary)
-    else:
-        info(f"{res.computed} points computed, {res.reused} reused, {res.failed} failed, "
-             f"{summary['steady']} steady; {res.wall_time:.1f} s on {res.workers} "
-             f"{res.executor} worker(s)")
-    return 0
+
+
+def _check_export(path) -> None:
+    """Refuse ``--export x.parquet`` up front when no Parquet writer is installed."""
+    if path and path.lower().endswith(".parquet"):
+        import importlib.util
+        if not any(importlib.util.find_spec(m) for m in ("pyarrow", "fastparquet")):
+            raise ValueError(f"--export {path}: writing Parquet needs pyarrow "
+                             "(pip install pyarrow); write a .csv instead")
+
+
+def _export(ds, path) -> None:
+    """Write the finished points as a table (``--export``): CSV with units in the
+    headers (``mean_forward_velocity [m/s]``), or Parquet."""
+    from ..sweeps import results_table
+
+    table = results_table(ds)
+    with atomic_write(path) as tmp:
+        if str(path).lower().endswith(".parquet"):
+            table.to_parquet(tmp, index=False)
+        else:
+            units = table.attrs["units"]
+            table.columns = [f"{c} [{units[c]}]" if units.get(c) else c for c in table.columns]
+            table.to_csv(tmp, index=False)
+    info(f"wrote {path} ({len(table)} points)")

@@ -113,7 +113,10 @@ def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = 
         raise ValueError(f"the look-ahead distance must be > 0 m, got {lookahead!r}")
     U = gait_speed(model, gait, controller, params) if speed is None else float(speed)
     if not U > 0:
-        raise ValueError(f"the gait makes no forward speed ({U:.4g} m/s): nothing to steer")
+        what = (f"speed must be > 0 m/s, got {U!r}" if speed is not None else
+                f"the gait (amplitude alpha = {gait.amplitude:.4g}, omega = "
+                f"{gait.frequency:.4g} rad/s) makes no forward speed ({U:.4g} m/s)")
+        raise ValueError(f"{what}: nothing to steer")
     delta = (DEFAULT_LOOKAHEAD_LENGTHS * robot_length(model, params) if lookahead is None
              else float(lookahead))
     wn, zeta = triple_pole(U, delta)

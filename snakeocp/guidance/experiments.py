@@ -136,6 +136,10 @@ def path_following_setup(model: str, *, pattern: str = "eel", alpha_deg: float |
     else:
         gait = scheduled.control_oriented_gait()
     U = gait_speed(m, gait, controller, params) if speed is None else float(speed)
+    if speed is None and not U > 0:
+        raise ValueError(f"the gait ({pattern}, alpha_deg = {alpha_deg!r}, omega_deg = "
+                         f"{omega_deg!r}, beta_deg = {beta_deg!r}) makes no forward speed "
+                         f"({U:.4g} m/s): nothing to steer")
     law = design_line_of_sight(m, gait, controller, params, guidance=guidance,
                                lookahead=lookahead, integral_gain=integral_gain, speed=U,
                                offset_map=None if scheduled is None

@@ -123,8 +123,16 @@ class HeadingController:
                              f"{natural_frequency!r}, {damping!r}")
         a, b = turning_coefficients(coefficients)
         bU = b * speed
-        return cls(natural_frequency**2 / bU, max(0.0, (2 * damping * natural_frequency - a) / bU),
-                   offset_limit)
+        try:
+            gains = (natural_frequency**2 / bU,
+                     max(0.0, (2 * damping * natural_frequency - a) / bU))
+        except OverflowError:
+            gains = (math.inf, math.inf)
+        if not all(math.isfinite(k) for k in gains):
+            raise ValueError(f"the heading gains for speed {speed!r} m/s, natural_frequency "
+                             f"{natural_frequency!r} rad/s and damping {damping!r} are not "
+                             "finite numbers; give smaller values")
+        return cls(*gains, offset_limit)
 
     def offset(self, heading_error, heading_rate):
         """(H5): the saturated offset [rad, revolute-equivalent].

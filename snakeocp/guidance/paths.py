@@ -162,6 +162,10 @@ def load_path(path) -> Path:
         raise PathError(f"path file {path} does not exist") from None
     except tomllib.TOMLDecodeError as err:
         raise PathError(f"path file {path} is not valid TOML: {err}") from None
+    except UnicodeDecodeError:
+        raise PathError(f"path file {path} is not UTF-8 text (a binary file?)") from None
+    except IsADirectoryError:
+        raise PathError(f"path file {path} is a folder") from None
     if "waypoints" not in data:
         raise PathError(f"path file {path} has no 'waypoints' list")
     unknown = sorted(set(data) - {"waypoints", "acceptance_radius"})

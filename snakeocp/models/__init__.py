@@ -1,6 +1,6 @@
 """The two snake-robot models, each a :class:`Model` of CasADi Functions."""
 
-from ..params import canonical_model_name, paper_params
+from ..params import PARAMS_CLASSES, canonical_model_name, paper_params
 from .base import Model
 from .complex import complex_model
 from .control_oriented import control_oriented_model
@@ -38,6 +38,10 @@ def make_model(name: str, params=None, **options) -> Model:
     else:
         raise ValueError(f"model must be 'complex' or 'control-oriented', got {name!r}")
     params = params if params is not None else paper_params(key, 10)
+    known = tuple(PARAMS_CLASSES.values())
+    if isinstance(params, known) and not isinstance(params, PARAMS_CLASSES[key]):
+        raise TypeError(f"params must be {PARAMS_CLASSES[key].__name__} for the {key} model, "
+                        f"got {type(params).__name__}")
     if not hasattr(params, "vector") or not hasattr(params, "n_links"):
         return builder(params, **options)        # the builder says what is wrong
     from .. import compiled

@@ -225,6 +225,15 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
         least violation); when a required speed was given, ``closest_feasible``
         holds the fastest gait under the other limits.
     """
+    for name, value, kind in (("problem", problem, GaitProblem),
+                              ("transcription", transcription, DirectCollocation),
+                              ("options", options, SolverOptions),
+                              ("initial_gait", initial_gait, Gait),
+                              ("warm_start", warm_start, GaitSolution)):
+        if not (isinstance(value, kind) or (value is None and name != "problem")):
+            raise TypeError(f"{name} must be a {kind.__name__}"
+                            + ("" if name == "problem" else " or None")
+                            + f", got {type(value).__name__} {value!r}")
     tr = transcription or DirectCollocation()
     options = options or SolverOptions()
     if isinstance(refine, bool) or int(refine) != refine or refine < 1:

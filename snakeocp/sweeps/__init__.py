@@ -10,10 +10,10 @@
 """
 
 from .evaluate import METRICS, evaluate_point
-from .runner import SweepError, SweepRun, check_scheduler, run_sweep
+from .runner import SweepError, SweepRun, check_dask_scheduler, check_scheduler, run_sweep
 from .spec import SweepSpec, sweepable_names
-from .store import SweepStore, read_sweep, results_dataset
+from .store import SweepStore, read_sweep, results_dataset, results_table
 
 __all__ = ["SweepSpec", "sweepable_names", "evaluate_point", "METRICS", "SweepStore",
            "read_sweep", "results_dataset", "run_sweep", "SweepRun", "SweepError",
-           "check_scheduler"]
+           "check_scheduler", "check_dask_scheduler", "results_table"]

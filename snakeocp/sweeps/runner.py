@@ -37,7 +37,7 @@ from .evaluate import evaluate_point
 from .spec import SweepSpec
 from .store import SweepStore
 
-__all__ = ["run_sweep", "SweepRun", "check_scheduler", "SweepError"]
+__all__ = ["run_sweep", "SweepRun", "check_scheduler", "check_dask_scheduler", "SweepError"]
 
 
 class SweepError(RuntimeError):
@@ -95,6 +95,53 @@ def check_scheduler(address: str, timeout: float = 3.0) -> tuple[str, int]:
     return parsed.hostname, parsed.port
 
 
+def check_dask_scheduler(address: str, timeout: float = 3.0) -> None:
+    """Raise ValueError unless a Dask scheduler at ``address`` completes the
+    handshake and answers an ``identity`` request within ``timeout`` s in all (a
+    listener that accepts and says nothing, an HTTP server or one that answers
+    garbage is refused, instead of leaving :class:`distributed.Client` waiting).
+
+    Args:
+        address: ``tcp://HOST:PORT`` of the scheduler (reachable: see
+            :func:`check_scheduler`).
+        timeout: seconds for the whole exchange.
+    """
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def identity():
+        comm = await connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    answer: dict = {}
+
+    def probe():
+        try:
+            answer["reply"] = asyncio.run(asyncio.wait_for(identity(), timeout))
+        except BaseException as err:          # anything the peer makes the client raise
+            answer["error"] = err
+
+    thread = threading.Thread(target=probe, name="snakeocp-dask-probe", daemon=True)
+    thread.start()
+    thread.join(timeout)
+    reply, err = answer.get("reply"), answer.get("error")
+    if isinstance(reply, dict) and reply.get("type") == "Scheduler":
+        return
+    if not answer or isinstance(err, (TimeoutError, asyncio.TimeoutError)):
+        why = "no answer to the Dask handshake"
+    elif err is not None:
+        why = f"{type(err).__name__}: {err}"[:200]
+    else:
+        why = f"it answered {str(reply)[:80]!r}"
+    raise ValueError(f"the listener at {address!r} is not a Dask scheduler ({why}, "
+                     f"within the connect timeout of {timeout:g} s)")
+
+
 def run_sweep(spec: SweepSpec, path, *, workers: int | None = None,
               scheduler: str | None = None, connect_timeout: float = 3.0,
               progress: Callable[[float, float], None] | None = None) -> SweepRun:
@@ -122,6 +169,7 @@ def run_sweep(spec: SweepSpec, path, *, workers: int | None = None,
         except ImportError:
             raise ValueError("a scheduler address needs Dask: pip install "
                              "'snakeocp[dask]'") from None
+        check_dask_scheduler(scheduler, connect_timeout)
     with SweepStore(path, spec) as store:      # locked until the sweep is done
         return _run_locked(spec, store, workers, scheduler, connect_timeout, progress)
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -160,6 +161,11 @@ class SweepSpec:
     schedule: dict | None = None
 
     def __post_init__(self):
+        for name in ("grid", "random", "base", "options"):
+            value = getattr(self, name)
+            if not isinstance(value, Mapping):
+                raise TypeError(f"{name} must be a dict {{name: value(s)}}, got "
+                                f"{type(value).__name__} {value!r}")
         model = model_key(self.model)
         object.__setattr__(self, "model", model)
         object.__setattr__(self, "options", self._checked_settings(model))

@@ -35,7 +35,8 @@ from .._json import to_jsonable
 from .evaluate import METRIC_UNITS, METRICS
 from .spec import SweepSpec
 
-__all__ = ["SweepStore", "SweepLocked", "results_dataset", "read_sweep", "lock_path"]
+__all__ = ["SweepStore", "SweepLocked", "results_dataset", "results_table", "read_sweep",
+           "lock_path"]
 
 #: 1: ``cost_of_transport`` was mean |P| / (N m |U|) [J/(kg m)];
 #: 2: that is ``specific_cost_of_transport``, ``cost_of_transport`` is P / |U| [J/m]
@@ -271,3 +272,20 @@ def results_dataset(spec: SweepSpec, records):
                     spec=json.dumps(spec.to_dict()), fingerprint=spec.fingerprint(),
                     n_points=spec.n_points, n_done=int((status != "").sum()))
     return ds
+
+
+def results_table(ds):
+    """One row per finished point of a results dataset (:func:`results_dataset`):
+    the swept values (and ``sample``), ``status``, ``reason``, every metric,
+    ``simulated_time`` and ``wall_time``, as a :class:`pandas.DataFrame` (units in
+    ``table.attrs["units"]``). Points not computed yet are left out.
+
+    Args:
+        ds: the labelled results (``run.dataset``, or ``xarray.open_dataset`` of the
+            ``--netcdf`` file).
+    """
+    table = ds.to_dataframe().reset_index()
+    table = table[table["status"] != ""].reset_index(drop=True)
+    table.attrs["units"] = {c: ds[c].attrs["units"] for c in table.columns
+                            if c in ds.variables and "units" in ds[c].attrs}
+    return table
