@@ -121,7 +121,7 @@ class NlpOptions:
 
     def ipopt(self) -> dict:
         """The IPOPT options by IPOPT's names (``sb = "yes"`` hides its banner)."""
-        out = {"max_iter": int(self.max_iter), "tol": self.tol}
+        out: dict = {"max_iter": int(self.max_iter), "tol": self.tol}
         for name in ("constr_viol_tol", "acceptable_tol", "mu_init", "linear_solver"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)

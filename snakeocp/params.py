@@ -102,7 +102,7 @@ def _warn_no_propulsion(c_t: float, c_n: float) -> None:
 def _check_current(current) -> tuple[float, float]:
     if len(current) != 2:
         raise ValueError(f"current must be (V_x, V_y) in m/s, got {current!r}")
-    return tuple(check_finite(f"current[{i}]", v) for i, v in enumerate(current))
+    return (check_finite("current[0]", current[0]), check_finite("current[1]", current[1]))
 
 
 def _check_links(n_links: int) -> int:
@@ -225,7 +225,7 @@ class ComplexParams:
         mass = rho * math.pi * a * b * 2 * l             # neutrally buoyant
         c_t = 0.5 * rho * math.pi * cf * (a + b) / 2 * 2 * l
         c_n = 0.5 * rho * cd * 2 * a * 2 * l
-        values = dict(
+        values: dict = dict(
             n_links=n_links,
             mass=mass,
             half_length=l,

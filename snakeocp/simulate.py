@@ -93,9 +93,9 @@ def _explain(err: Exception, max_steps: int) -> str:
     for code, words in _FAILURE_WORDS.items():
         if code in text:
             return words.format(max_steps=max_steps)
-    code = re.search(r'returned "([A-Z_]+)"', text)
-    if code:
-        return f"the integrator stopped with {code.group(1)}"
+    found = re.search(r'returned "([A-Z_]+)"', text)
+    if found:
+        return f"the integrator stopped with {found.group(1)}"
     return text.strip().splitlines()[-1]
 
 
@@ -292,11 +292,11 @@ def _evaluate_into(F, args: dict, n_x: int, n_out: int):
         if name in args:
             a[:] = np.asarray(args[name], dtype=float).ravel()
         keep_alive.append(a)
-        buf.set_arg(i, memoryview(a))
+        buf.set_arg(i, a.data)                  # a memoryview of a
     out = {}
     for i, name in enumerate(F.name_out()):
         out[name] = np.full(F.sparsity_out(i).nnz(), np.nan)
-        buf.set_res(i, memoryview(out[name]))
+        buf.set_res(i, out[name].data)
     before = _stats(buf)            # a reused memory keeps its call counters
     try:
         evaluate()

@@ -173,9 +173,10 @@ def provenance(command: str | None = None) -> dict[str, str]:
     now = datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0)
     stamp = now.isoformat().replace("+00:00", "Z")
     version = _package_version()
-    out = {"snakeocp_version": version, "casadi_version": ca.__version__,
+    casadi_version = ca.__version__          # type: ignore[attr-defined]  # (not in its stub)
+    out = {"snakeocp_version": version, "casadi_version": casadi_version,
            "date_created": stamp,
-           "source": f"snakeocp {version} (CasADi {ca.__version__})"}
+           "source": f"snakeocp {version} (CasADi {casadi_version})"}
     command = command if command is not None else _command()
     if command:
         out["command"] = command

@@ -53,6 +53,8 @@ How the other layers use it:
 
 from __future__ import annotations
 
+from typing import cast
+
 import casadi as ca
 import numpy as np
 
@@ -326,7 +328,7 @@ def _build_closed_loop_jacobians(model: Model, balance: bool) -> ca.Function:
     ubar = gains[0] * (ref - S @ x[:nq]) - gains[1] * (S @ x[nq:])     # (41), phi* constant
     dae = commanded_acceleration_dae(model, x, p, ubar)
     z, F = dae["z"], dae["alg"]
-    z_loop = ca.vertcat(*model.computed_torque(x, ubar, p))
+    z_loop = cast(ca.SX, ca.vertcat(*model.computed_torque(x, ubar, p)))    # (vdot, u)
     if balance:
         z_loop = z_loop - ca.vertcat(*model.computed_torque(x, ca.DM.zeros(nu), p))
     K = ca.jacobian(F, z)

@@ -59,7 +59,8 @@ def full_state(model: Model, phi, phid, s):
         s: body states ``[q_b; v_b]`` in the order of :func:`joint_and_body_indices`.
     """
     J, R = joint_and_body_indices(model)
-    q, v = [None] * model.n_q, [None] * model.n_q
+    q: list = [None] * model.n_q
+    v: list = [None] * model.n_q
     for a, i in enumerate(J):
         q[i], v[i] = phi[a], phid[a]
     for a, i in enumerate(R):

@@ -1,5 +1,7 @@
 """The two snake-robot models, each a :class:`Model` of CasADi Functions."""
 
+from typing import Callable
+
 from ..params import PARAMS_CLASSES, canonical_model_name, paper_params
 from .base import Model
 from .complex import complex_model
@@ -27,6 +29,7 @@ def make_model(name: str, params=None, **options) -> Model:
         **options: the builder's structural options (e.g. ``quadratic_drag``).
     """
     key = canonical_model_name(name)
+    builder: Callable[..., Model]
     if key == "complex":
         builder = complex_model
     elif key == "control-oriented":

@@ -23,7 +23,8 @@ _LAYOUTS = {"joint": JointLayout, "planar": PlanarLayout}
 
 def to_record(model: Model) -> tuple[dict, dict]:
     """``(functions, data)``: the model's CasADi Functions and everything else as JSON."""
-    functions, data = {}, {}
+    functions: dict = {}
+    data: dict = {}
     for f in dataclasses.fields(model):
         if f.name in ("_cache", "default_params"):
             continue

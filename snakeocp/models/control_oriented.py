@@ -62,11 +62,12 @@ def control_oriented_model(params: ControlOrientedParams | None = None, *,
     u = ca.SX.sym("u", n - 1)
 
     if current:
-        rel = _relative_to_water(theta, v_theta, v_t, v_n, dv_t, dv_n, V_x, V_y)
+        rv_t, rv_n, rdv_t, rdv_n = _relative_to_water(theta, v_theta, v_t, v_n, dv_t, dv_n,
+                                                      V_x, V_y)
     else:
-        rel = (v_t, v_n, dv_t, dv_n)
+        rv_t, rv_n, rdv_t, rdv_n = v_t, v_n, dv_t, dv_n
     residual = _eq40_residual(n, (m, l, c_t, c_n, mu_n, lam1, lam2, lam3),
-                              phi, v_phi, dv_phi, v_theta, dv_theta, *rel, u)
+                              phi, v_phi, dv_phi, v_theta, dv_theta, rv_t, rv_n, rdv_t, rdv_n, u)
 
     q = ca.vertcat(phi, theta, px, py)
     v = ca.vertcat(v_phi, v_theta, v_t, v_n)

@@ -179,6 +179,7 @@ class PlanarLayout:
         """The states that turn with the body (the heading or the link angles)."""
         if self.heading is not None:
             return range(self.heading, self.heading + 1)
+        assert self.link_angles is not None     # one of the two is set (__post_init__)
         return range(*self.link_angles)
 
     def cyclic_indices(self) -> tuple[int, ...]:
