@@ -223,3 +223,14 @@ def test_calibrate_warns_on_gaits_its_fitted_model_runs_at_large_angles(tmp_path
     from snakeocp.calibration.parameterisation import PAPER_AMPLITUDE_MAP
     settings = tomllib.loads((tmp_path / "fit.toml.settings.toml").read_text())
     assert settings["amplitude-map-start"] == PAPER_AMPLITUDE_MAP
+
+
+def test_mpc_warns_where_its_prediction_model_leaves_its_range(capsys):
+    """The RAM 2016 eel gait (40 deg) on the complex plant, seen by the control-oriented
+    predictor through the paper's pairing: link angles past 30 deg within 3 s."""
+    from snakeocp.cli import main
+
+    got, _ = _json(main, ["mpc", "--horizon", "1", "--t-final", "3", "--json"], capsys)
+    (w,) = got["warnings"]
+    assert w["quantity"] == "link_angle" and w["value"] > 30.0
+    assert "prediction model" in w["message"]
