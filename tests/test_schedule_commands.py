@@ -314,6 +314,7 @@ def test_lateral_design_on_the_schedule_is_confirmed_on_the_complex_model(
     assert abs(c["speed_error_vs_prediction_pct"]) < 3.0
     assert abs(c["speed_error_vs_complex_optimum_pct"]) < 3.0
     assert c["complex_power"] <= 1.05 * out["limits"]["power_budget"]
+    assert abs(c["power_error_vs_prediction_pct"]) < 5.0        # measured -1.56 %
 
 
 @pytest.mark.slow

@@ -284,7 +284,9 @@ def _confirm(sol, transcription, options) -> dict:
     out = c.to_dict()
     info(f"complex model at this gait: mean forward velocity {c.complex_speed:.6f} m/s "
          f"({100 * c.speed_error_vs_prediction:+.2f} % against the control-oriented "
-         f"{c.predicted_speed:.6f} m/s), mean power {c.complex_power:.6f} W")
+         f"{c.predicted_speed:.6f} m/s), mean power {c.complex_power:.6f} W "
+         f"({100 * c.power_error_vs_prediction:+.2f} % against the predicted "
+         f"{c.predicted_power:.6f} W)")
     opt = c.complex_optimum
     if opt is not None:
         info(f"complex model's own optimum: {opt.mean_forward_velocity:.6f} m/s at alpha "

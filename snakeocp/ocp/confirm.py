@@ -62,6 +62,12 @@ class Confirmation:
         return self.complex_speed / self.predicted_speed - 1.0
 
     @property
+    def power_error_vs_prediction(self) -> float:
+        """``complex_power / predicted_power - 1`` (the schedule's power factor's
+        error at this gait)."""
+        return self.complex_power / self.predicted_power - 1.0
+
+    @property
     def speed_error_vs_complex_optimum(self) -> float:
         """``complex_speed / complex optimum's speed - 1`` (NaN without it)."""
         if self.complex_optimum is None:
@@ -81,6 +87,7 @@ class Confirmation:
                "speed_error_vs_prediction_pct": 100 * self.speed_error_vs_prediction,
                "speed_error_vs_complex_optimum_pct":
                    100 * self.speed_error_vs_complex_optimum,
+               "power_error_vs_prediction_pct": 100 * self.power_error_vs_prediction,
                "complex_optimum": None}
         opt = self.complex_optimum
         if opt is not None:
