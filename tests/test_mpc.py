@@ -256,12 +256,13 @@ def test_path_following_uses_no_more_power_than_ilos(path_runs):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: 0.123 m/s over the last 60 s at 0.208 W, "
-                   "below the best sinusoidal gait's 0.197 m/s at 0.195 W")
+@pytest.mark.xfail(strict=True, reason="measured (compiled): 0.184 m/s over the last 60 s "
+                   "at 0.199 W; the plan's departures from the best gait, which the "
+                   "control-oriented predictor rates faster, are slower on the plant")
 def test_economic_mpc_beats_the_best_sinusoidal_gait_under_the_budget():
     from snakeocp.mpc import speed_scenario
 
-    s = speed_scenario(t_final=180.0).summary()
+    s = speed_scenario(t_final=180.0).summary()      # started from the best gait
     # snakeocp optimise-gait --model complex --pattern lateral --objective speed
     # --power-budget 0.195 --max-amplitude-deg 56.4: 0.1966 m/s at 0.195 W
     assert s["mean_power_last_60s"] <= 0.195 * 1.02

@@ -11,7 +11,8 @@
 See docs/mpc.md.
 """
 
-from .compare import ilos_scenario, mpc_models, path_scenario, speed_scenario
+from .compare import (BEST_SINUSOIDAL_GAIT, ilos_scenario, mpc_models, path_scenario,
+                      speed_scenario)
 from .estimate import command_map, state_map
 from .loop import RAM2016_GAIT, MpcError, MpcResult, initial_plan, plant_step_integrator, run_mpc
 from .power import PowerMap, power_map
@@ -26,4 +27,5 @@ __all__ = ["MpcSettings", "MpcLimits", "MpcWeights", "OBJECTIVES", "NLP_SOLVERS"
            "PredictionSolver", "StepSolution", "state_map", "command_map", "run_mpc",
            "MpcResult", "MpcError", "initial_plan", "plant_step_integrator", "RAM2016_GAIT",
            "power_map", "PowerMap",
-           "mpc_models", "path_scenario", "ilos_scenario", "speed_scenario"]
+           "mpc_models", "path_scenario", "ilos_scenario", "speed_scenario",
+           "BEST_SINUSOIDAL_GAIT"]

@@ -4,15 +4,25 @@ acceptance, as functions that the study, the notebook and the slow tests call.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
+from ..gaits import Gait
 
 from ..models import make_model
 from ..params import paper_params
 from .loop import MpcResult, run_mpc
 from .problem import MpcSettings
 
-__all__ = ["mpc_models", "path_scenario", "ilos_scenario", "speed_scenario"]
+__all__ = ["mpc_models", "path_scenario", "ilos_scenario", "speed_scenario",
+           "BEST_SINUSOIDAL_GAIT"]
+
+#: the best sinusoidal gait on the complex model under the paper gait's budget
+#: (``snakeocp optimise-gait --model complex --pattern lateral --objective speed
+#: --power-budget 0.195 --max-amplitude-deg 56.4``): 0.1966 m/s at 0.195 W (on the
+#: Kirchhoff plant under the joint PD: 0.1967 m/s at 0.1934 W over 120-180 s)
+BEST_SINUSOIDAL_GAIT = Gait("lateral", math.radians(31.4), math.radians(120.4),
+                            math.radians(51.1))
 
 #: issue 13/16's current perpendicular to the path [m/s]
 CURRENT = (0.0, 0.05)
@@ -78,7 +88,9 @@ def ilos_scenario(*, plant: str = "complex", t_final: float = 300.0, current=CUR
 
 def speed_scenario(settings: MpcSettings | None = None, *, plant: str = "complex",
                    t_final: float = 180.0, **kwargs) -> MpcResult:
-    """Economic MPC (speed objective) in still water from the RAM 2016 start.
+    """Economic MPC (speed objective) in still water from the RAM 2016 start,
+    keeping the shape of (and started from) :data:`BEST_SINUSOIDAL_GAIT` unless
+    ``gait`` is given.
 
     Args:
         settings: the controller (default: the speed objective, 0.195 W, the
@@ -87,6 +99,7 @@ def speed_scenario(settings: MpcSettings | None = None, *, plant: str = "complex
         t_final: run length [s].
         **kwargs: passed to :func:`run_mpc`.
     """
+    kwargs.setdefault("gait", BEST_SINUSOIDAL_GAIT)
     model, pred = mpc_models(plant, (0.0, 0.0))
     return run_mpc(model, pred, settings or MpcSettings(objective="speed", nlp_solver="rti"),
                    t_final=t_final,

@@ -248,7 +248,7 @@ class _Loop:
         # the horizon's share, so no plan can spend now what it promises to save
         # later, and the run's mean power keeps the budget (docs/mpc.md)
         self.spent.append(power * s.dt)
-        if s.power_window is not None:
+        if math.isfinite(s.power_window):
             self.spent = self.spent[-max(1, int(round(s.power_window / s.dt))):]
         past = len(self.spent) * s.dt
         left = s.power_budget * (past + s.horizon) - sum(self.spent)

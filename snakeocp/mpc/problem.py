@@ -177,11 +177,15 @@ class MpcSettings:
         power_peak: the power at every node of the plan is at most ``power_peak``
             times the budget (through the power map): without it a plan spent
             now what it promised to save at the end of the horizon, and the next
-            plan did the same (docs/mpc.md).
+            plan did the same (docs/mpc.md). None: 1.5 for the path objective (room
+            to turn), 1.0 for the speed objective (whose plan otherwise runs at the
+            node bound and leaves the saving to a future that never comes).
         power_window: the budget holds for the mean power over the last
-            ``power_window`` seconds and the horizon together [s]; None: over the
-            whole run from its start (the run's mean power keeps the budget, the
-            start's transient included).
+            ``power_window`` seconds and the horizon together [s]; ``math.inf``: over
+            the whole run from its start (the run's mean power keeps the budget, the
+            start's transient included). None: ``inf`` for the path objective, the
+            horizon for the speed objective (the start's debt, paid back over the
+            run, made the periodic plan infeasible).
         integral_gain: ``k_i`` [1/s] of the path objective's integral action
             (offset-free tracking under model mismatch): the line the plan follows is
             moved across the path by ``-k_i * int e dt`` of the *measured* cross-track
@@ -206,7 +210,7 @@ class MpcSettings:
     power_scale: float | None = None
     periodic_terminal: bool = True
     adaptive_power_map: bool = True
-    power_peak: float = 1.5
+    power_peak: float | None = None
     power_window: float | None = None
     integral_gain: float = 0.02
     integral_limit: float = 0.5
@@ -232,9 +236,14 @@ class MpcSettings:
         _positive("integral_limit", self.integral_limit, "m")
         if not 0 < self.tol < 1:
             raise ValueError(f"tol must be in (0, 1), got {self.tol!r}")
+        speed = self.objective == "speed"
+        if self.power_peak is None:
+            object.__setattr__(self, "power_peak", 1.0 if speed else 1.5)
+        if self.power_window is None:
+            object.__setattr__(self, "power_window", self.horizon if speed else math.inf)
         _positive("power_peak", self.power_peak, "")
-        if self.power_window is not None:
-            _positive("power_window", self.power_window, "s")
+        if not (self.power_window > 0):
+            raise ValueError(f"power_window must be > 0 s, got {self.power_window!r}")
         if self.power_budget is not None:
             _positive("power_budget", self.power_budget, "W")
         if self.power_scale is not None:
@@ -260,5 +269,8 @@ class MpcSettings:
                 "power_scale": self.power_scale,
                 "periodic_terminal": self.periodic_terminal,
                 "adaptive_power_map": self.adaptive_power_map,
-                "power_peak": self.power_peak, "power_window": self.power_window,
+                "power_peak": self.power_peak,
+                # None: the whole run (JSON has no infinity)
+                "power_window": (self.power_window if math.isfinite(self.power_window)
+                                 else None),
                 "integral_gain": self.integral_gain, "integral_limit": self.integral_limit}
