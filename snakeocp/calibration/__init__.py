@@ -7,7 +7,9 @@
 * :mod:`.report`: fitted values, costs, held-out errors, identifiability;
 * :mod:`.schedule`, :mod:`.schedule_file`, :mod:`.schedule_design`,
   :mod:`.schedule_fit`: the gait-scheduled calibration (coefficients, amplitude
-  map and power factor as smooth functions of the gait over an envelope).
+  map and power factor as smooth functions of the gait over an envelope);
+  :mod:`.schedule_casadi`: a schedule as a CasADi Function of the gait (for the
+  gait optimisation).
 """
 
 from .data import GAIT_SETS, CalibrationData, GaitRun, GaitSpec, gait_set, generate_data
@@ -15,6 +17,7 @@ from .fit import DEFAULT_FREE, FIT_OPTIONS, CalibrationResult, check_coefficient
 from .parameterisation import (ALPHA_REF, AMPLITUDE_MAP_MODES, COEFFICIENTS,
                                PAPER_AMPLITUDE_MAP, Parameterisation, joint_amplitude)
 from .schedule import ENVELOPE, EnvelopeWarning, GaitPoint, Schedule, ScheduledCoefficients
+from .schedule_casadi import schedule_function
 from .schedule_fit import calibrate_schedule
 from .shooting import FILTERS, CalibrationProblem, FitWeights
 
@@ -23,4 +26,4 @@ __all__ = ["GAIT_SETS", "PAPER_AMPLITUDE_MAP", "CalibrationData", "GaitRun", "Ga
            "DEFAULT_FREE", "FIT_OPTIONS", "FILTERS", "CalibrationProblem",
            "CalibrationResult", "FitWeights", "Parameterisation", "check_coefficients", "fit",
            "joint_amplitude", "ENVELOPE", "EnvelopeWarning", "GaitPoint", "Schedule",
-           "ScheduledCoefficients", "calibrate_schedule"]
+           "ScheduledCoefficients", "calibrate_schedule", "schedule_function"]

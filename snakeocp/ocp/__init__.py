@@ -14,6 +14,7 @@ from .evaluate import (AMPLITUDE_EQUIVALENCE, COMPARISON_AMPLITUDE, GridResult, 
                        grid_search, steady_state_metrics, transfer_gait)
 from .resimulate import resimulate
 from .solve import solve_gait
+from .confirm import Confirmation, complex_problem, confirm_on_complex
 from .warm_start import default_initial_gait, periodic_warm_start
 
 __all__ = ["GaitProblem", "DirectCollocation", "SolverOptions", "GaitSolution",
@@ -21,4 +22,4 @@ __all__ = ["GaitProblem", "DirectCollocation", "SolverOptions", "GaitSolution",
            "periodic_warm_start", "default_initial_gait", "PATTERNS", "OBJECTIVES",
            "POWER_CONVENTIONS", "SCHEMES", "steady_state_metrics", "grid_search",
            "GridResult", "grid_axes", "transfer_gait", "AMPLITUDE_EQUIVALENCE",
-           "COMPARISON_AMPLITUDE"]
+           "COMPARISON_AMPLITUDE", "Confirmation", "complex_problem", "confirm_on_complex"]
