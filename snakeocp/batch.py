@@ -113,35 +113,43 @@ class _Batched:
         if self._fn is not None:
             outs = self._fn(inputs, k)
             return [np.broadcast_to(o, (o.shape[0], k)).copy() for o in outs]
-        mapped = self._maps.get(k)
-        if mapped is None:                   # building a map costs ~10 ms: once per k
-            mapped = self._maps[k] = self.f.map(k)
-        if all(mapped.sparsity_out(j).is_dense() for j in range(mapped.n_out())):
-            return _evaluate_dense(mapped, inputs, k)
-        res = mapped(*inputs)
+        if all(self.f.sparsity_out(j).is_dense() for j in range(self.f.n_out())):
+            return self._evaluate_chunks(inputs, k)
+        res = self._mapped(k)(*inputs)
         res = res if isinstance(res, (list, tuple)) else [res]
         return [np.array(r).reshape(-1, k) for r in res]
 
+    def _mapped(self, k: int) -> ca.Function:
+        mapped = self._maps.get(k)
+        if mapped is None:                   # building a map costs 1.6 us per sample
+            mapped = self._maps[k] = self.f.map(k)
+        return mapped
 
-def _evaluate_dense(mapped: ca.Function, inputs: list, k: int) -> list[np.ndarray]:
-    """``mapped`` (dense outputs) evaluated on numpy memory through its buffer: the
-    same numbers as a call with DM arguments, without converting 4001-column
-    matrices to DM and back (which cost 3-10x the evaluation itself).
+    def _evaluate_chunks(self, inputs: list, k: int) -> list[np.ndarray]:
+        """``f`` (dense outputs) mapped over chunks of CHUNK samples and evaluated on
+        numpy memory through the map's buffer: the same numbers as one map of ``k``
+        called with DM arguments, without converting (n, 4001) matrices to DM and
+        back (3-10x the evaluation itself) or building a map of ``k`` (6 ms).
 
-    Args:
-        mapped: ``f.map(k)``.
-        inputs: its inputs as ``(nnz_i, k)`` arrays.
-        k: the number of samples.
-    """
-    buf, evaluate = mapped.buffer()
-    args = [np.ascontiguousarray(a.T).ravel() for a in inputs]    # column-major
-    for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a))
-    outs = [np.empty(mapped.nnz_out(j)) for j in range(mapped.n_out())]
-    for j, o in enumerate(outs):
-        buf.set_res(j, memoryview(o))
-    evaluate()
-    return [np.ascontiguousarray(o.reshape(k, -1).T) for o in outs]
+        Args:
+            inputs: ``(nnz_i, k)`` arrays.
+            k: the number of samples.
+        """
+        rows = [np.ascontiguousarray(a.T) for a in inputs]      # one sample per row
+        outs = [np.empty((k, self.f.nnz_out(j))) for j in range(self.f.n_out())]
+        for start in range(0, k, CHUNK):
+            stop = min(start + CHUNK, k)
+            buf, evaluate = self._mapped(stop - start).buffer()
+            for i, a in enumerate(rows):
+                buf.set_arg(i, memoryview(a[start:stop]))
+            for j, o in enumerate(outs):
+                buf.set_res(j, memoryview(o[start:stop]))
+            evaluate()
+        return [np.ascontiguousarray(o.T) for o in outs]
+
+
+#: samples per mapped call of :meth:`_Batched._evaluate_chunks`
+CHUNK = 512
 
 
 def batch_function(f: ca.Function) -> _Batched:

@@ -102,7 +102,10 @@ class OffsetSchedule:
 
     def __call__(self, t):
         t = np.asarray(t, dtype=float)
-        return np.vectorize(self.value, otypes=[float])(t)
+        out = np.full(t.shape, self.base, dtype=float)
+        for a, b, v in self.intervals:          # sorted, non-overlapping: as value()
+            out[(a <= t) & (t < b)] = v
+        return out
 
     def breakpoints(self) -> list[float]:
         return sorted({z for a, b, _ in self.intervals for z in (a, b)})

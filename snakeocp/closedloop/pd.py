@@ -236,27 +236,39 @@ def segment_integrator(model: Model, kind: str, solver: str, grid: tuple[float, 
 def _new_integrator(model: Model, kind: str, solver: str, grid: tuple[float, ...],
                     rtol: float, atol: float, max_steps: int,
                     differentiable: bool = False) -> ca.Function:
+    # the DAE does not depend on the grid or the tolerances: built once per model
+    # (a run split at offset switches asks for one integrator per segment length)
+    dae, solver_opts = model.cached(("segment_dae", kind, solver),
+                                    lambda: _segment_dae(model, kind, solver))
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, **solver_opts}
+    name = f"{model.name.replace('-', '_')}_{solver}_{kind}"
+    if differentiable:
+        return ca.integrator(name, solver, dae, 0.0, list(grid), opts)
+    return compiled.integrator(name, solver, dae, 0.0, grid, opts)
+
+
+def _segment_dae(model: Model, kind: str, solver: str) -> tuple[dict, dict]:
+    """``(dae, options)``: the closed loop in normalised time for ``solver`` and the
+    solver options that go with it (see :func:`segment_integrator`)."""
     tau = ca.SX.sym("tau")
     x, g, p = loop_symbols(model)
     seg = ca.SX.sym("seg", 2)                   # [t_start, duration]
     t = seg[0] + tau * seg[1]
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps}
     if solver == "idas":
         dae = _pd_dae(model, kind, t, x, g, p, seg[1])
-        opts["calc_ic"] = True
-        opts["suppress_algebraic"] = True
+        # (CSparse's LU instead of the default sparse QR would take 10-20 % less
+        # time, but a blown-up coefficient then ends in a Newton failure instead of
+        # the NaN the residual reports, and the run's reason is lost)
+        opts = {"calc_ic": True, "suppress_algebraic": True}
     else:
         xdot = closed_loop_functions(model, kind)["xdot"](t, x, g, p)
         dae = {"x": x, "ode": seg[1] * xdot}
         # CVODES's default Newton convergence test (0.1 of the local error
         # weight) leaves a nonlinear-solver error that, accumulated over the
         # paper's 200 s runs, reaches 1e-5 m at rtol = 1e-8; 0.01 removes it.
-        opts["nonlin_conv_coeff"] = 0.01
+        opts = {"nonlin_conv_coeff": 0.01}
     dae.update(p=ca.vertcat(p, g, seg), t=tau)
-    name = f"{model.name.replace('-', '_')}_{solver}_{kind}"
-    if differentiable:
-        return ca.integrator(name, solver, dae, 0.0, list(grid), opts)
-    return compiled.integrator(name, solver, dae, 0.0, grid, opts)
+    return dae, opts
 
 
 def integrator_inputs(model: Model, controller: JointPD, solver: str, x, g, p,

@@ -44,10 +44,7 @@ def integrator(name: str, solver: str, dae: dict, t0: float, grid, opts: dict) -
     if compiler() is None:
         fallback_notice("no C compiler found (set SNAKEOCP_CC)", name, t_start)
         return ca.integrator(name, solver, dae, t0, grid, opts)
-    empty = ca.SX(0, 1)
-    f = ca.Function(f"{name}_dae", [dae.get(k, empty) for k in ca.dyn_in()],
-                    [dae.get(k, empty) for k in ca.dyn_out()], ca.dyn_in(), ca.dyn_out())
-    identity = f"{solver}\n{f.serialize()}"
+    f, identity = _prepared(name, solver, dae)
     extra = {"integrator": name, "solver": solver}
 
     def source() -> str:
@@ -65,12 +62,44 @@ def integrator(name: str, solver: str, dae: dict, t0: float, grid, opts: dict) -
     if lib is None:
         return ca.integrator(name, solver, dae, t0, grid, opts)
     try:
-        F = ca.integrator(name, solver, ca.external(f.name(), str(lib)), t0, grid, opts)
+        F = ca.integrator(name, solver, _external(f.name(), lib), t0, grid, opts)
     except RuntimeError as err:
         fallback_notice(f"loading {lib.name} failed: {err}", name, t_start)
         return ca.integrator(name, solver, dae, t0, grid, opts)
     REPORTS.append(CompileReport(name, action, time.perf_counter() - t_start, str(lib)))
     return F
+
+
+#: the DAE Function and its cache identity per DAE dict asked for (the dict is kept,
+#: so its id is not reused): the integrators of one model on several grids share them
+_PREPARED: dict[int, tuple] = {}
+_EXTERNALS: dict[str, ca.Function] = {}
+
+
+def _prepared(name: str, solver: str, dae: dict) -> tuple[ca.Function, str]:
+    """``(f, identity)``: the DAE as a Function of ``casadi.dyn_in()`` and what its
+    library's key hashes (the solver and the serialised graph)."""
+    values = tuple(sorted((k, id(v)) for k, v in dae.items()))
+    hit = _PREPARED.get(id(dae))
+    if hit is not None and hit[0] is dae and hit[1] == (name, solver, values):
+        return hit[3], hit[4]
+    empty = ca.SX(0, 1)
+    f = ca.Function(f"{name}_dae", [dae.get(k, empty) for k in ca.dyn_in()],
+                    [dae.get(k, empty) for k in ca.dyn_out()], ca.dyn_in(), ca.dyn_out())
+    identity = f"{solver}\n{f.serialize()}"
+    if len(_PREPARED) >= 32:
+        _PREPARED.clear()
+    # the values are kept too: a dict given again with an entry replaced is new
+    _PREPARED[id(dae)] = (dae, (name, solver, values), tuple(dae.values()), f, identity)
+    return f, identity
+
+
+def _external(name: str, lib) -> ca.Function:
+    """The library's DAE as an external Function, loaded once per process."""
+    key = f"{name}\0{lib}"
+    if key not in _EXTERNALS:
+        _EXTERNALS[key] = ca.external(name, str(lib))
+    return _EXTERNALS[key]
 
 
 def _seen_before(name: str, solver: str, t0: float, grid: list, opts: dict,
