@@ -302,13 +302,19 @@ def _check_validity(spec) -> None:
     from ..gaits import Gait
 
     model = declared_model(spec.model)        # what the model declares (its joints)
-    found = []
+    found, seen = [], {}
     for i in range(spec.n_points):
         s = spec.settings(i)
         v = s["values"]
-        gait = Gait(s["pattern"], v["alpha"], v["omega"], v["beta"], v["offset"])
-        found.append(validity.check_motion(model, validity.gait_motion(gait, int(v["n_links"])),
-                                           v, what=f"point {i}'s gait"))
+        # the joint motion's shape does not depend on omega: one check per shape
+        key = (s["pattern"], v["alpha"], v["beta"], v["offset"], v["n_links"],
+               v.get("link_length"))
+        if key not in seen:
+            gait = Gait(s["pattern"], v["alpha"], v["omega"], v["beta"], v["offset"])
+            seen[key] = validity.check_motion(
+                model, validity.gait_motion(gait, int(v["n_links"])), v,
+                what=f"point {i}'s gait")
+        found.append(seen[key])
     warn_all(validity.worst_of(found, spec.n_points, "sweep points"))
 
 
