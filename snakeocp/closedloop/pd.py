@@ -259,7 +259,7 @@ def _segment_dae(model: Model, kind: str, solver: str) -> tuple[dict, dict]:
         # (CSparse's LU instead of the default sparse QR would take 10-20 % less
         # time, but a blown-up coefficient then ends in a Newton failure instead of
         # the NaN the residual reports, and the run's reason is lost)
-        opts = {"calc_ic": True, "suppress_algebraic": True}
+        opts: dict = {"calc_ic": True, "suppress_algebraic": True}
     else:
         xdot = closed_loop_functions(model, kind)["xdot"](t, x, g, p)
         dae = {"x": x, "ode": seg[1] * xdot}
