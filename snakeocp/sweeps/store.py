@@ -4,11 +4,14 @@ Layout: the first line is a header ``{"snakeocp_sweep": 1, "fingerprint": ...,
 "spec": {...}}``; every further line is one finished point ``{"index": i,
 "point": {swept values}, "status": "ok" | "failed", "reason": ..., <metrics>,
 "simulated_time": s, "wall_time": s}``. Lines are appended in the order points
-finish, flushed and fsync-ed one by one, so a sweep killed at any moment loses
-at most the points that were running. Opening the file again resumes: the
-header must match the spec (one of :meth:`SweepSpec.fingerprints`, else a clear
-error), a half-written last line is dropped, and only the points without a line
-are computed.
+finish, each flushed to the operating system as it is written, so a sweep
+killed at any moment loses at most the points that were running; they are
+fsync-ed to the disk at most once a second (and when the store closes), so an
+operating-system crash or power cut loses at most the last second of points
+(an fsync per point cost 2-5 ms, a tenth of a compiled point's time).
+Opening the file again resumes: the header must match the spec (one of
+:meth:`SweepSpec.fingerprints`, else a clear error), a half-written last line
+is dropped, and only the points without a line are computed.
 
 Non-finite numbers are written as ``null`` (JSON has no NaN) and read back as
 NaN. Files of format 1 stored the mass-specific cost of transport [J/(kg m)]
@@ -26,6 +29,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +45,8 @@ __all__ = ["SweepStore", "SweepLocked", "results_dataset", "results_table", "rea
 #: 1: ``cost_of_transport`` was mean |P| / (N m |U|) [J/(kg m)];
 #: 2: that is ``specific_cost_of_transport``, ``cost_of_transport`` is P / |U| [J/m]
 FORMAT_VERSION = 2
+#: most seconds between two fsyncs of the store (every line is flushed at once)
+SYNC_INTERVAL = 1.0
 
 
 class SweepLocked(ValueError):
@@ -114,6 +120,7 @@ class SweepStore:
         self.spec = spec
         self.records: dict[int, dict] = {}
         self._lock = None
+        self._synced = time.monotonic()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._acquire()
         try:
@@ -134,8 +141,13 @@ class SweepStore:
         self._lock = fh
 
     def close(self) -> None:
-        """Release the lock (the records stay readable)."""
+        """Sync the file to the disk and release the lock (the records stay readable)."""
         if self._lock is not None:
+            try:
+                with self.path.open("a") as fh:
+                    os.fsync(fh.fileno())
+            except OSError:
+                pass
             fcntl.flock(self._lock.fileno(), fcntl.LOCK_UN)
             self._lock.close()
             self._lock = None
@@ -200,7 +212,9 @@ class SweepStore:
         with self.path.open("a") as fh:
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
-            os.fsync(fh.fileno())
+            if time.monotonic() - self._synced >= SYNC_INTERVAL:
+                os.fsync(fh.fileno())
+                self._synced = time.monotonic()
         self.records[i] = rec
         return rec
 
