@@ -79,3 +79,13 @@ def test_a_rerun_from_the_settings_file_repeats_the_run_and_keeps_the_file(tmp_p
     assert cfg.read_bytes() == before
     for key in ("final_position", "cross_track_error", "design_speed", "k_theta"):
         assert again[key] == first[key]
+
+
+@pytest.mark.slow
+def test_mpc_records_its_default_horizon(tmp_path, capsys):
+    """Slow only for a cold cache: the default 30-stage solver is compiled first."""
+    res = _run(["mpc", "--plant", CO, "--t-final", "0.5", "--out", str(tmp_path / "m.csv")],
+               capsys)
+    text = (tmp_path / "m.csv.settings.toml").read_text()
+    assert _unset(text) == {"power-budget", "params"}
+    assert tomllib.loads(text)["horizon"] == res["horizon"] == 3.0

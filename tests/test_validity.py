@@ -234,3 +234,19 @@ def test_mpc_warns_where_its_prediction_model_leaves_its_range(capsys):
     (w,) = got["warnings"]
     assert w["quantity"] == "link_angle" and w["value"] > 30.0
     assert "prediction model" in w["message"]
+
+
+def test_every_json_has_a_warnings_list_even_with_nothing_to_say(tmp_path, capsys):
+    from snakeocp.cli import main
+
+    got, _ = _json(main, ["cache", "info", "--json"], capsys)
+    assert got["warnings"] == []
+
+
+@pytest.mark.slow
+def test_reproduce_keeps_the_papers_figures_inside_the_range(tmp_path, capsys):
+    """Figs. 5 and 6 on the control-oriented model: 19.5 and 15.7 deg, no warning."""
+    from snakeocp.cli import main
+
+    got, err = _json(main, ["reproduce", "--out", str(tmp_path / "r"), "--json"], capsys)
+    assert got["warnings"] == [] and "warning" not in err
