@@ -153,7 +153,7 @@ def draw_path(ax, path):
 def animate(trajectories, *, fps: float = 20.0, speedup: float = 10.0,
             t_start: float | None = None, t_end: float | None = None,
             view: float | None = 3.0, labels=None, title: str = "", dpi: int = 80,
-            path=None):
+            path=None, fig=None):
     """A matplotlib animation of one trajectory, or several side by side.
 
     Args:
@@ -168,6 +168,7 @@ def animate(trajectories, *, fps: float = 20.0, speedup: float = 10.0,
         title: figure title, before the time stamp.
         dpi: resolution of the written frames.
         path: a path to draw in every panel (:func:`draw_path`), or None.
+        fig: the (empty) figure to animate in (default: a new one, ``dpi``).
 
     Returns ``(fig, anim)``; write it with :func:`save_animation`.
     """
@@ -183,8 +184,9 @@ def animate(trajectories, *, fps: float = 20.0, speedup: float = 10.0,
     base = frame_indices(t, fps=fps, speedup=speedup, t_start=t_start, t_end=t_end)
     times = t[base]
     with style():                  # the artists take the style; rcParams are kept
-        fig, axes = plt.subplots(1, len(trajs), figsize=(4.2 * len(trajs), 4.4),
-                                 squeeze=False, dpi=dpi)
+        if fig is None:
+            fig = plt.figure(figsize=(4.2 * len(trajs), 4.4), dpi=dpi)
+        axes = fig.subplots(1, len(trajs), squeeze=False)
         panels = []
         for i, (ax, tr) in enumerate(zip(axes[0], trajs)):
             idx = np.clip(np.searchsorted(tr.t, times - 1e-9), 0, tr.t.size - 1)

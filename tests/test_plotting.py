@@ -139,10 +139,10 @@ def _rc():
     return {k: v for k, v in mpl.rcParams.items() if k != "backend"}
 
 
-def _animated(runs):
+def _animated(runs, fig=None):
     from snakeocp.animation import animate
 
-    fig, anim = animate(runs, fps=1.0)
+    fig, anim = animate(runs, fps=1.0, fig=fig)
     anim.update_frame(0)            # rendered once: no "deleted without rendering" warning
     return fig
 
@@ -182,7 +182,8 @@ def test_plot_functions_draw_into_the_axes_or_figure_given(runs):
     plt.close(fig)
     for make, n_axes in ((lambda f: plotting.plot_comparison(runs, fig=f), 4),
                          (lambda f: plotting.plot_joints(runs, fig=f), len(runs)),
-                         (lambda f: plotting.plot_head_trace(runs[0], fig=f), 2)):
+                         (lambda f: plotting.plot_head_trace(runs[0], fig=f), 2),
+                         (lambda f: _animated(runs, fig=f), len(runs))):
         fig = plt.figure()
         assert make(fig) is fig and len(fig.axes) == n_axes
         plt.close(fig)
