@@ -7,16 +7,22 @@ Every ratio is of two timings taken in this run, on this machine. The cache is a
 fresh temporary folder, so the first use of each entry is a cold build (its
 time is reported) and later uses load it.
 
-* ``*_fig5_inprocess``: ``simulate`` of Fig. 5 in one process, VM and compiled,
-  with the model and integrators already built/loaded, at the tolerance where
-  snakeocp is at least as accurate as the baseline (RK45 at 1e-6) against IDAS at
-  1e-11; ``*_fig5_speedup_equal_accuracy`` is baseline time / compiled time.
+* ``*_fig5_inprocess``: ``simulate`` of Fig. 5 in one process (states and
+  actuator values on the 4001 samples), VM, compiled, and compiled with CVODES,
+  with the model and integrators already built/loaded, each at the loosest
+  tolerance of TOLERANCE_LADDER (three per decade) where snakeocp is at least as
+  accurate as the baseline (RK45 at 1e-6) against IDAS at 1e-11;
+  ``*_fig5_speedup_equal_accuracy`` is baseline time / compiled IDAS time (wall;
+  ``_cpu``: CPU times), ``..._cvodes`` the same with CVODES.
 * ``startup``: whole processes (the first run stores the graphs and runs on the
-  VM, the second compiles the integrators, later runs load them):
-  ``python -c "import numpy, casadi"`` (the floor),
+  VM, the second compiles the DAE, later runs load it), as a user runs them
+  (bytecode cache on), interleaved so that each ratio compares runs under the same
+  load: ``python -c "import numpy, casadi"`` (the floor),
   ``snakeocp simulate --scenario fig5 --model complex --json`` with a warm cache,
   the same with ``--no-compile``, and the numpy baseline in a fresh process
   (``baseline_fig5.py``, RK45 at the equal-accuracy tolerance 1e-6).
+* ``command_startup``: ``snakeocp COMMAND --help`` for every command against the
+  floor (what each command imports and parses).
 * ``floquet``, ``sweep``: compiled against ``--no-compile`` for the monodromy
   of the paper gait and a small complex-model sweep on one worker.
 """
@@ -77,8 +83,38 @@ def _timed(fn, repeats):
     return statistics.median(walls), out
 
 
+def _timed_cpu(fn, repeats):
+    """``(median wall, median CPU, result)`` of ``repeats`` calls of ``fn``."""
+    walls, cpus = [], []
+    for _ in range(repeats):
+        c0, t0 = time.process_time(), time.perf_counter()
+        out = fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return statistics.median(walls), statistics.median(cpus), out
+
+
+#: tolerances tried, loosest first, until snakeocp is as accurate as the baseline:
+#: three per decade (1, 0.5, 0.2) so that the figure is not charged up to 10x too tight
+TOLERANCE_LADDER = tuple(m * 10.0 ** -e for e in range(6, 12) for m in (1.0, 0.5, 0.2))
+
+
+def _equal_accuracy(m, sc, timepts, ref, err_base, solver: str):
+    """The loosest tolerance of TOLERANCE_LADDER at which ``simulate`` with ``solver``
+    ends at most ``err_base`` from ``ref``: ``(tol, error)``."""
+    for tol_k in TOLERANCE_LADDER:
+        tr = simulate(m, sc.gait, sc.controller, timepts=timepts, rtol=tol_k, atol=tol_k,
+                      solver=solver)
+        err = float(np.max(np.abs(tr.cm_position[-1] - ref)))
+        if err <= err_base:
+            return tol_k, err
+    return tol_k, err
+
+
 def bench_inprocess(name: str, repeats: int, tol: float = 1e-6) -> dict:
-    """Fig. 5 in one process: the baseline, then snakeocp on the VM and compiled."""
+    """Fig. 5 in one process: the baseline, then snakeocp (states and the actuator
+    values on the 4001 samples) on the VM and compiled, IDAS (the default) and
+    CVODES, each at the loosest tolerance that is as accurate as the baseline."""
     params = paper_params(name)
     sc = paper_scenario("fig5", name)
     timepts = sc.timepts()
@@ -89,61 +125,125 @@ def bench_inprocess(name: str, repeats: int, tol: float = 1e-6) -> dict:
     cls = bn.ComplexRHS if name == "complex" else bn.ControlOrientedRHS
     rhs = cls(**_rhs_kwargs(name, params, sc.gait, sc.controller))
     segments = sc.gait.offset.segments(0.0, sc.t_final)
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     _, xb, _ = bn.simulate_baseline(rhs, segments, timepts, np.zeros(model.n_x), tol, tol)
-    t_base = time.perf_counter() - t0
+    t_base, c_base = time.perf_counter() - t0, time.process_time() - c0
     nq = model.n_q
     err_base = float(np.max(np.abs(xb[-1, nq - 2:nq] - ref)))
-    out = {"model": name, "baseline_integration_s": t_base, "baseline_error_m": err_base}
-    for mode in ("vm", "compiled"):
-        compiled.set_enabled(mode == "compiled")
+    out = {"model": name, "baseline_integration_s": t_base, "baseline_integration_cpu_s": c_base,
+           "baseline_error_m": err_base, "load_average": list(os.getloadavg())}
+    for mode, solver in (("vm", "idas"), ("compiled", "idas"), ("compiled_cvodes", "cvodes")):
+        compiled.set_enabled(mode != "vm")
         t0 = time.perf_counter()
         m = make_model(name, params)
-        for k in range(6):
-            tol_k = tol * 10.0 ** (-k)
-            tr = simulate(m, sc.gait, sc.controller, timepts=timepts, rtol=tol_k, atol=tol_k)
-            if k == 0:
-                out[f"{mode}_first_run_s"] = time.perf_counter() - t0
-            err = float(np.max(np.abs(tr.cm_position[-1] - ref)))
-            if err <= err_base:
-                break
-        wall, tr = _timed(lambda: simulate(m, sc.gait, sc.controller, timepts=timepts,
-                                           rtol=tol_k, atol=tol_k), repeats)
-        out[mode] = {"tol": tol_k, "error_m": err, "wall_s": wall,
-                     "final_position": tr.cm_position[-1].tolist()}
+        simulate(m, sc.gait, sc.controller, timepts=timepts, rtol=tol, atol=tol, solver=solver)
+        out[f"{mode}_first_run_s"] = time.perf_counter() - t0
+        tol_k, err = _equal_accuracy(m, sc, timepts, ref, err_base, solver)
+        wall, cpu, tr = _timed_cpu(lambda: simulate(m, sc.gait, sc.controller, timepts=timepts,
+                                                    rtol=tol_k, atol=tol_k, solver=solver),
+                                   repeats)
+        out[mode] = {"solver": solver, "tol": tol_k, "error_m": err, "wall_s": wall,
+                     "cpu_s": cpu, "final_position": tr.cm_position[-1].tolist()}
     compiled.set_enabled(None)
+    out["load_average_end"] = list(os.getloadavg())
     out["speedup_equal_accuracy"] = t_base / out["compiled"]["wall_s"]
+    out["speedup_equal_accuracy_cpu"] = c_base / out["compiled"]["cpu_s"]
     out["speedup_equal_accuracy_vm"] = t_base / out["vm"]["wall_s"]
+    out["speedup_equal_accuracy_cvodes"] = t_base / out["compiled_cvodes"]["wall_s"]
     out["compiled_over_vm"] = out["vm"]["wall_s"] / out["compiled"]["wall_s"]
-    out["same_result_as_vm"] = out["vm"]["final_position"] == out["compiled"]["final_position"]
+    out["same_result_as_vm"] = (out["vm"]["tol"] == out["compiled"]["tol"]
+                                and out["vm"]["final_position"]
+                                == out["compiled"]["final_position"])
     return out
 
 
+def _run_process(cmd, env) -> tuple[float, float, str]:
+    """``(wall, CPU of the child (user + sys), stdout)`` of one run of ``cmd``."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    out, err = proc.communicate()
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {err[-500:]}")
+    return wall, _child_cpu(), out
+
+
+_CPU_SEEN = [0.0]
+
+
+def _child_cpu() -> float:
+    """CPU seconds of the children reaped since the last call."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    total = ru.ru_utime + ru.ru_stime
+    delta, _CPU_SEEN[0] = total - _CPU_SEEN[0], total
+    return delta
+
+
 def _process(cmd, env, repeats):
-    def once():
-        res = subprocess.run(cmd, env=env, capture_output=True, text=True)
-        if res.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed: {res.stderr[-500:]}")
-        return res.stdout
-    return _timed(once, repeats)
+    walls, outs = [], []
+    for _ in range(repeats):
+        wall, _, out = _run_process(cmd, env)
+        walls.append(wall)
+        outs.append(out)
+    return statistics.median(walls), outs[-1]
+
+
+def _interleaved(cmds: dict, env, repeats: int) -> dict:
+    """Each command of ``cmds`` run ``repeats`` times in turn (so that every ratio
+    compares runs under the same load): ``{name: (median wall, median CPU, stdout)}``."""
+    rows = {k: ([], [], "") for k in cmds}
+    for _ in range(repeats):
+        for k, cmd in cmds.items():
+            wall, cpu, out = _run_process(cmd, env)
+            rows[k][0].append(wall)
+            rows[k][1].append(cpu)
+            rows[k] = (rows[k][0], rows[k][1], out)
+    return {k: (statistics.median(w), statistics.median(c), o) for k, (w, c, o) in rows.items()}
+
+
+def user_environment(cache: Path) -> dict:
+    """The environment of a user's run: compilation on (deferred as by default), the
+    given cache folder, and Python's bytecode cache on (an installed package has its
+    ``.pyc`` files; ``PYTHONDONTWRITEBYTECODE`` would charge each run with compiling
+    snakeocp's sources, 35 ms)."""
+    env = {**os.environ, "SNAKEOCP_CACHE_DIR": str(cache)}
+    for name in ("SNAKEOCP_NO_COMPILE", "SNAKEOCP_COMPILE_EAGER", "PYTHONDONTWRITEBYTECODE"):
+        env.pop(name, None)
+    return env
+
+
+def bench_command_startup(repeats: int, env: dict) -> dict:
+    """``snakeocp COMMAND --help`` per command (its imports and parser) against the floor
+    ``python -c "import numpy, casadi"``, interleaved: ``{command: seconds}`` and the
+    ratio of each to the floor."""
+    from snakeocp.cli import COMMANDS
+
+    py = sys.executable
+    cmds = {"floor": [py, "-c", "import numpy, casadi"]}
+    cmds.update({c: [py, "-m", "snakeocp", c, "--help"] for c in COMMANDS})
+    _run_process(cmds["simulate"], env)          # bytecode written
+    rows = _interleaved(cmds, env, repeats)
+    floor = rows["floor"][0]
+    return {"wall_s": {k: v[0] for k, v in rows.items()},
+            "cpu_s": {k: v[1] for k, v in rows.items()},
+            "over_import_floor": {k: v[0] / floor for k, v in rows.items() if k != "floor"}}
 
 
 def bench_startup(repeats: int, cache: Path) -> dict:
-    env = {**os.environ, "SNAKEOCP_CACHE_DIR": str(cache)}
-    env.pop("SNAKEOCP_NO_COMPILE", None)
-    env.pop("SNAKEOCP_COMPILE_EAGER", None)      # as a user runs it
+    env = user_environment(cache)
     py = sys.executable
     sim_cmd = [py, "-m", "snakeocp", "simulate", "--scenario", "fig5", "--model", "complex",
                "--json"]
-    floor, _ = _process([py, "-c", "import numpy, casadi"], env, repeats)
-    t0 = time.perf_counter()
-    subprocess.run(sim_cmd, env=env, capture_output=True, check=True)
-    cold = time.perf_counter() - t0             # first run: graphs stored, VM integrators
-    t0 = time.perf_counter()
-    subprocess.run(sim_cmd, env=env, capture_output=True, check=True)
-    compiling = time.perf_counter() - t0        # second run: the integrators are compiled
-    warm, out_warm = _process(sim_cmd, env, repeats)
-    vm, out_vm = _process(sim_cmd + ["--no-compile"], env, repeats)
+    _child_cpu()
+    cold, _, _ = _run_process(sim_cmd, env)     # first run: graphs stored, VM integrators
+    compiling, _, _ = _run_process(sim_cmd, env)  # second run: the DAE is compiled
+    rows = _interleaved({"floor": [py, "-c", "import numpy, casadi"], "warm": sim_cmd,
+                         "no_compile": sim_cmd + ["--no-compile"]}, env, repeats)
+    (floor, floor_cpu, _), (warm, warm_cpu, out_warm) = rows["floor"], rows["warm"]
+    vm, vm_cpu, out_vm = rows["no_compile"]
     params, sc = paper_params("complex"), paper_scenario("fig5", "complex")
     cfg = {"model": "complex", "rhs": _rhs_kwargs("complex", params, sc.gait, sc.controller),
            "segments": [list(s) for s in sc.gait.offset.segments(0.0, sc.t_final)],
@@ -157,8 +257,11 @@ def bench_startup(repeats: int, cache: Path) -> dict:
     same = json.loads(out_warm)["final_position"] == json.loads(out_vm)["final_position"]
     return {"import_floor_s": floor, "cold_cache_s": cold, "compiling_run_s": compiling,
             "warm_cache_s": warm, "no_compile_s": vm, "baseline_process_s": base,
+            "import_floor_cpu_s": floor_cpu, "warm_cache_cpu_s": warm_cpu,
+            "no_compile_cpu_s": vm_cpu, "load_average": list(os.getloadavg()),
             "compile_cost_s": compiling - vm, "same_result_as_no_compile": same,
             "complex_fig5_whole_process_over_import_floor": warm / floor,
+            "complex_fig5_whole_process_over_import_floor_cpu": warm_cpu / floor_cpu,
             "complex_fig5_whole_process_speedup": base / warm,
             "complex_fig5_whole_process_speedup_no_compile": base / vm}
 
@@ -205,6 +308,65 @@ def bench_sweep(n_per_axis: int) -> dict:
     return out
 
 
+def run_fig5_and_startup(repeats: int, cache: Path) -> dict:
+    """The Fig. 5 equal-accuracy ratios in process (both models) and the whole-process
+    and per-command start-up figures, with the cache in ``cache``: a dict whose
+    top-level keys ``*_fig5_speedup_equal_accuracy``,
+    ``complex_fig5_whole_process_over_import_floor`` and
+    ``complex_fig5_whole_process_speedup`` are the issue's figures (also used by
+    ``benchmarks/run.py``).
+
+    Args:
+        repeats: timed repeats (medians); whole processes run at least 3 times.
+        cache: an empty folder for the cache (in process: compiled on first use).
+    """
+    result = {}
+    saved = {k: os.environ.get(k) for k in ("SNAKEOCP_CACHE_DIR", "SNAKEOCP_COMPILE_EAGER")}
+    os.environ["SNAKEOCP_CACHE_DIR"] = str(cache)
+    os.environ["SNAKEOCP_COMPILE_EAGER"] = "1"   # in process: compile on first use
+    try:
+        for name in ("complex", "control-oriented"):
+            r = bench_inprocess(name, repeats)
+            key = name.replace("-", "_")
+            result[f"{key}_fig5_inprocess"] = r
+            result[f"{key}_fig5_speedup_equal_accuracy"] = r["speedup_equal_accuracy"]
+            result[f"{key}_fig5_speedup_equal_accuracy_cvodes"] = \
+                r["speedup_equal_accuracy_cvodes"]
+            say(f"{name} Fig. 5 in process at equal accuracy (baseline error "
+                f"{r['baseline_error_m']:.2e} m): baseline {r['baseline_integration_s']:.2f} s; "
+                f"VM {r['vm']['wall_s']:.3f} s at {r['vm']['tol']:g} "
+                f"({r['speedup_equal_accuracy_vm']:.1f}x); compiled {r['compiled']['wall_s']:.3f} "
+                f"s at {r['compiled']['tol']:g} ({r['speedup_equal_accuracy']:.1f}x, CPU "
+                f"{r['speedup_equal_accuracy_cpu']:.1f}x); compiled CVODES "
+                f"{r['compiled_cvodes']['wall_s']:.3f} s at {r['compiled_cvodes']['tol']:g} "
+                f"({r['speedup_equal_accuracy_cvodes']:.1f}x); same result as the VM: "
+                f"{r['same_result_as_vm']}; load {r['load_average'][0]:.1f}")
+        s = bench_startup(max(repeats, 3), cache / "startup")
+        result["startup"] = s
+        for k in ("complex_fig5_whole_process_over_import_floor",
+                  "complex_fig5_whole_process_speedup"):
+            result[k] = s[k]
+        say(f"whole process: floor {s['import_floor_s']:.3f} s, warm cache "
+            f"{s['warm_cache_s']:.3f} s ({s['complex_fig5_whole_process_speedup']:.1f}x faster "
+            f"than the numpy process {s['baseline_process_s']:.1f} s), no-compile "
+            f"{s['no_compile_s']:.3f} s, first run {s['cold_cache_s']:.1f} s, compiling run "
+            f"{s['compiling_run_s']:.1f} s; warm / floor "
+            f"{s['complex_fig5_whole_process_over_import_floor']:.2f} (CPU "
+            f"{s['complex_fig5_whole_process_over_import_floor_cpu']:.2f}); load "
+            f"{s['load_average'][0]:.1f}")
+        c = bench_command_startup(max(repeats, 3), user_environment(cache / "startup"))
+        result["command_startup"] = c
+        say("start-up per command (--help) over the import floor: " + ", ".join(
+            f"{k} {v:.2f}" for k, v in c["over_import_floor"].items()))
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return result
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="1 repeat, 27-gait sweep")
@@ -212,29 +374,9 @@ def main(argv=None) -> int:
     repeats = 1 if args.quick else 3
     result = {"machine": {"cpus": os.cpu_count(), "load_average": list(os.getloadavg())}}
     with tempfile.TemporaryDirectory(prefix="snakeocp-bench-cache-") as cache:
+        result.update(run_fig5_and_startup(repeats, Path(cache)))
         os.environ["SNAKEOCP_CACHE_DIR"] = cache
-        os.environ["SNAKEOCP_COMPILE_EAGER"] = "1"   # in process: compile on first use
-        for name in ("complex", "control-oriented"):
-            r = bench_inprocess(name, repeats)
-            key = name.replace("-", "_")
-            result[f"{key}_fig5_inprocess"] = r
-            result[f"{key}_fig5_speedup_equal_accuracy"] = r["speedup_equal_accuracy"]
-            say(f"{name} Fig. 5 in process at equal accuracy (tol {r['compiled']['tol']:g}): "
-                f"baseline {r['baseline_integration_s']:.2f} s, VM {r['vm']['wall_s']:.3f} s "
-                f"({r['speedup_equal_accuracy_vm']:.1f}x), compiled "
-                f"{r['compiled']['wall_s']:.3f} s ({r['speedup_equal_accuracy']:.1f}x); "
-                f"same result as the VM: {r['same_result_as_vm']}")
-        s = bench_startup(repeats, Path(cache) / "startup")
-        result["startup"] = s
-        for k in ("complex_fig5_whole_process_over_import_floor",
-                  "complex_fig5_whole_process_speedup"):
-            result[k] = s[k]
-        say(f"whole process: floor {s['import_floor_s']:.3f} s, warm cache "
-            f"{s['warm_cache_s']:.3f} s ({s[k]:.1f}x faster than the numpy process "
-            f"{s['baseline_process_s']:.1f} s), no-compile {s['no_compile_s']:.3f} s, first "
-            f"run {s['cold_cache_s']:.1f} s, compiling run {s['compiling_run_s']:.1f} s; "
-            f"warm / floor "
-            f"{s['complex_fig5_whole_process_over_import_floor']:.2f}")
+        os.environ["SNAKEOCP_COMPILE_EAGER"] = "1"
         result["floquet"] = bench_floquet(repeats)
         result["sweep"] = bench_sweep(3 if args.quick else 5)
         say(f"Floquet (control-oriented) compiled/VM {result['floquet']['compiled_over_vm']:.2f}x; "

@@ -45,6 +45,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))          # baseline_numpy lives next to this file
 
 import baseline_numpy as bn  # noqa: E402
+import compiled as compiled_bench  # noqa: E402  (benchmarks/compiled.py)
 
 import snakeocp.simulate as sim  # noqa: E402
 from snakeocp.gaits import amplitude_profile  # noqa: E402
@@ -440,6 +441,8 @@ def main(argv=None) -> int:
                     help="rtol = atol of both integrators (default 1e-6, as the paper)")
     ap.add_argument("--repeats", type=int, default=5, help="timed snakeocp repeats (median)")
     ap.add_argument("--no-jit", action="store_true", help="skip the JIT benchmark")
+    ap.add_argument("--no-compiled", action="store_true",
+                    help="skip the compiled-model figures (equal accuracy, start-up)")
     ap.add_argument("--sweep-only", action="store_true",
                     help="only the 1000-gait sweep (to re-measure it on a quieter machine)")
     args = ap.parse_args(argv)
@@ -462,7 +465,6 @@ def main(argv=None) -> int:
         result[f"{key}_fig5_speedup_states_only"] = r["speedup_states_only"]
         result[f"{key}_fig5_speedup_cpu"] = r["speedup_cpu"]
         result[f"{key}_fig5_speedup_cold"] = r["speedup_cold"]
-        result[f"{key}_fig5_speedup_equal_accuracy"] = r["speedup_equal_accuracy"]
         b = r["breakdown"]
         say(f"{name} Fig. 5, rtol = atol = {args.tol:g}:\n"
             f"  snakeocp  {r['snakeocp_wall_s']:.3f} s "
@@ -506,6 +508,21 @@ def main(argv=None) -> int:
         result["jit_gain"] = best["gain_wall"]
         result["jit_compile_s"] = best["compile_s"]
         result["complex_fig5_speedup_jit"] = c["baseline_wall_s"] / best["wall_s"]
+
+    if not args.sweep_only and not args.no_compiled:
+        # the figures: in process with model and integrator loaded from the
+        # cache, at equal accuracy; whole processes; per-command start-up
+        with tempfile.TemporaryDirectory(prefix="snakeocp-bench-cache-") as cache:
+            cr = compiled_bench.run_fig5_and_startup(repeats, Path(cache))
+        result["compiled"] = cr
+        for k in ("complex_fig5_speedup_equal_accuracy",
+                  "control_oriented_fig5_speedup_equal_accuracy",
+                  "complex_fig5_speedup_equal_accuracy_cvodes",
+                  "control_oriented_fig5_speedup_equal_accuracy_cvodes",
+                  "complex_fig5_whole_process_over_import_floor",
+                  "complex_fig5_whole_process_speedup"):
+            result[k] = cr[k]
+        result["command_startup_over_import_floor"] = cr["command_startup"]["over_import_floor"]
 
     sw = bench_sweep(3 if args.quick else 10, (1, 2))
     result["sweep"] = sw

@@ -40,7 +40,11 @@ def test_benchmark_quick_run_ends_with_one_json_object():
     assert len(lines) == 1
     res = json.loads(lines[0])
     for key in ("complex_fig5_speedup", "control_oriented_fig5_speedup",
-                "sweep_sim_seconds_per_wall_second"):
+                "sweep_sim_seconds_per_wall_second", "complex_fig5_speedup_equal_accuracy",
+                "control_oriented_fig5_speedup_equal_accuracy",
+                "complex_fig5_whole_process_over_import_floor",
+                "complex_fig5_whole_process_speedup", "command_startup_over_import_floor"):
         assert key in res
+    assert res["compiled"]["complex_fig5_inprocess"]["same_result_as_vm"]
     assert res["complex_fig5"]["final_position_difference_m"] < 1e-3
     assert res["control_oriented_fig5"]["final_position_difference_m"] < 1e-3
