@@ -10,6 +10,8 @@ globally for a script or notebook that asks for it.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .geometry import head_position
@@ -30,7 +32,7 @@ MODEL_STYLE = {
 
 
 #: the one style of every snakeocp figure (rcParams, applied in :func:`style`)
-STYLE = {"figure.dpi": 100, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
+STYLE: dict[str, Any] = {"figure.dpi": 100, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
          "axes.titlesize": 10, "legend.fontsize": 8, "savefig.dpi": 120,
          "savefig.bbox": "tight", "axes.spines.top": False, "axes.spines.right": False}
 

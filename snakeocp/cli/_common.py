@@ -7,6 +7,7 @@ import json
 import math
 import sys
 import warnings
+from typing import Any
 
 from .._json import to_jsonable
 
@@ -242,7 +243,8 @@ class IterationLog:
 
     def __init__(self, label: str, every: float = 2.0):
         import time
-        self.label, self.every, self._time, self._last = label, float(every), time, None
+        self.label, self.every, self._time = label, float(every), time
+        self._last: float | None = None
 
     def __call__(self, iteration: int, objective: float, violation: float) -> None:
         now = self._time.perf_counter()
@@ -267,7 +269,7 @@ class Progress:
         isatty = getattr(sys.stderr, "isatty", None)
         self.label = label
         self.enabled = bool(enabled and _PROGRESS["on"] and isatty is not None and isatty())
-        self._bar = None
+        self._bar: Any = None             # the tqdm bar, made at the first call
 
     def __call__(self, done: float, total: float) -> None:
         if not self.enabled or total <= 0:
