@@ -107,3 +107,39 @@ def test_simulate_command_imports_only_what_it_needs():
                          check=True).stdout
     loaded = set(json.loads(out))
     assert not loaded & set(NOT_AT_START), sorted(loaded & set(NOT_AT_START))
+
+
+def test_a_model_read_from_the_cache_defers_what_a_simulation_does_not_use(tmp_path,
+                                                                             monkeypatch):
+    """make_model reads the stored graph back without deserialising LAZY_FUNCTIONS; a
+    simulation leaves them unread; asked for, each is the built model's Function (bit
+    for bit at a random input) and stays loaded."""
+    import numpy as np
+
+    from snakeocp import compiled
+    from snakeocp.gaits import Gait, JointPD
+    from snakeocp.models import make_model
+    from snakeocp.models._store import LAZY_FUNCTIONS
+    from snakeocp.params import paper_params
+    from snakeocp.simulate import simulate
+
+    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("SNAKEOCP_NO_COMPILE", raising=False)
+    params = paper_params("complex", 3)
+    try:
+        compiled.set_enabled(True)
+        built = make_model("complex", params)            # builds and stores the graph
+        again = make_model("complex", params)            # reads it back
+        simulate(again, Gait("lateral", 0.3, 2.0, 0.5), JointPD(),
+                 timepts=np.linspace(0.0, 0.5, 6))
+        assert set(again._deferred) == set(LAZY_FUNCTIONS)
+        rng = np.random.default_rng(2)
+        for name in LAZY_FUNCTIONS:
+            a, b = getattr(built, name), getattr(again, name)
+            args = [rng.normal(size=a.size_in(i)) for i in range(a.n_in())]
+            for ya, yb in zip(a.call(args), b.call(args)):
+                assert np.array_equal(np.array(ya), np.array(yb)), name
+            assert getattr(again, name) is b
+        assert not again._deferred
+    finally:
+        compiled.set_enabled(None)

@@ -11,7 +11,22 @@ import casadi as ca
 
 from ._common import cache_dir, enabled
 
-__all__ = ["load_or_build", "package_fingerprint"]
+__all__ = ["DeferredFunction", "load_or_build", "package_fingerprint"]
+
+
+class DeferredFunction:
+    """A serialised CasADi Function read from the cache, deserialised by :meth:`load`
+    (what :func:`load_or_build` returns for the names in its ``lazy``).
+
+    Args:
+        text: the Function's serialisation.
+    """
+
+    def __init__(self, text: str):
+        self.text = text
+
+    def load(self) -> ca.Function:
+        return ca.Function.deserialize(self.text)
 
 
 _FINGERPRINT: list[str] = []
@@ -32,7 +47,8 @@ def package_fingerprint() -> str:
     return _FINGERPRINT[0]
 
 
-def load_or_build(tag: str, key: dict, build, *, folder: str | os.PathLike | None = None):
+def load_or_build(tag: str, key: dict, build, *, folder: str | os.PathLike | None = None,
+                  lazy: tuple = ()):
     """CasADi Functions and JSON data built once per source version, then read back.
 
     Building the symbolic graph of a model takes far longer than reading it
@@ -47,6 +63,9 @@ def load_or_build(tag: str, key: dict, build, *, folder: str | os.PathLike | Non
         build: ``() -> (functions, data)`` with ``functions`` a dict of CasADi
             Functions and ``data`` a JSON-serialisable dict.
         folder: cache folder (default :func:`cache_dir`).
+        lazy: names of Functions that, read from the cache, are returned as
+            :class:`DeferredFunction` (deserialising the complex model's ``ode``
+            alone takes 16 ms, and a simulation does not use it).
 
     Returns:
         ``(functions, data)`` as ``build`` returns them.
@@ -60,7 +79,8 @@ def load_or_build(tag: str, key: dict, build, *, folder: str | os.PathLike | Non
     try:
         record = json.loads(path.read_text())
         if record.get("digest") == digest:
-            fns = {k: ca.Function.deserialize(v) for k, v in record["functions"].items()}
+            fns = {k: DeferredFunction(v) if k in lazy else ca.Function.deserialize(v)
+                   for k, v in record["functions"].items()}
             return fns, record["data"]
     except (OSError, ValueError, KeyError, RuntimeError, TypeError, AttributeError):
         pass

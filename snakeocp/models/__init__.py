@@ -48,12 +48,12 @@ def make_model(name: str, params=None, **options) -> Model:
     if not hasattr(params, "vector") or not hasattr(params, "n_links"):
         return builder(params, **options)        # the builder says what is wrong
     from .. import compiled
-    from ._store import from_record, to_record
+    from ._store import LAZY_FUNCTIONS, from_record, to_record
 
     functions, data = compiled.load_or_build(
         f"model-{key}", {"model": key, "n_links": int(params.n_links),
                          "options": sorted(options.items())},
-        lambda: to_record(builder(params, **options)))
+        lambda: to_record(builder(params, **options)), lazy=LAZY_FUNCTIONS)
     return from_record(functions, data, params.vector())
 
 

@@ -40,9 +40,32 @@ def to_record(model: Model) -> tuple[dict, dict]:
     return functions, data
 
 
+#: Functions of a model that a simulation does not use: read back from the cache,
+#: they are deserialised when first asked for (27 ms of the complex model's 47)
+LAZY_FUNCTIONS = ("ode", "mass_matrix", "bias", "input_matrix", "energy")
+
+
+class _StoredModel(Model):
+    """A :class:`Model` read from the cache whose :data:`LAZY_FUNCTIONS` are
+    deserialised on first access (``__getattr__`` runs only for an attribute that
+    is not set yet)."""
+
+    def __getattr__(self, name):
+        deferred = self.__dict__.get("_deferred")
+        if deferred is not None and name in deferred:
+            value = deferred[name].load()
+            object.__setattr__(self, name, value)
+            del deferred[name]
+            return value
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+
 def from_record(functions: dict, data: dict, default_params) -> Model:
-    """The model of :func:`to_record`'s output, with ``default_params`` as its preset."""
-    kwargs = dict(functions)
+    """The model of :func:`to_record`'s output, with ``default_params`` as its preset
+    (Functions given as :class:`~snakeocp.compiled.graphs.DeferredFunction` are
+    deserialised when first used)."""
+    deferred = {k: v for k, v in functions.items() if not isinstance(v, ca.Function)}
+    kwargs = {k: (None if k in deferred else v) for k, v in functions.items()}
     for f in dataclasses.fields(Model):
         if f.name not in data:
             continue
@@ -55,4 +78,11 @@ def from_record(functions: dict, data: dict, default_params) -> Model:
         elif isinstance(value, list):
             value = tuple(value)
         kwargs[f.name] = value
-    return Model(**kwargs, default_params=np.asarray(default_params, dtype=float))
+    params = np.asarray(default_params, dtype=float)
+    if not deferred:
+        return Model(**kwargs, default_params=params)
+    model = _StoredModel(**kwargs, default_params=params)
+    for name in deferred:
+        object.__delattr__(model, name)
+    object.__setattr__(model, "_deferred", deferred)
+    return model
