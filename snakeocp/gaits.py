@@ -135,6 +135,11 @@ class OffsetSchedule:
         return cls(tuple(tuple(iv) for iv in d.get("intervals", ())), d.get("base", 0.0))
 
 
+#: the largest gait frequency taken [rad/s] (a period of 6 microseconds; beyond it
+#: the reference's acceleration alpha omega^2 overflows long before a model could run)
+MAX_FREQUENCY = 1e6
+
+
 @dataclass(frozen=True)
 class Gait:
     """A sinusoidal gait, eq. (5) or (6).
@@ -158,7 +163,9 @@ class Gait:
         if self.pattern not in PATTERNS:
             raise ValueError(f"pattern must be one of {PATTERNS}, got {self.pattern!r}")
         check_finite("amplitude (alpha)", self.amplitude)
-        check_positive("frequency (omega)", self.frequency, "rad/s")
+        if check_positive("frequency (omega)", self.frequency, "rad/s") > MAX_FREQUENCY:
+            raise ValueError(f"frequency (omega) must be <= {MAX_FREQUENCY:g} rad/s, got "
+                             f"{self.frequency!r}")
         check_finite("phase_shift (beta)", self.phase_shift)
         if not isinstance(self.offset, OffsetSchedule):
             object.__setattr__(self, "offset",

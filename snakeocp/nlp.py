@@ -65,7 +65,7 @@ class NlpOptions:
     Every default is IPOPT's own; ``None`` leaves an option to IPOPT.
 
     Attributes:
-        max_iter: iteration limit (>= 0; 0 evaluates the start only).
+        max_iter: iteration limit (0 to 2**31 - 1; 0 evaluates the start only).
         tol: convergence tolerance on the scaled NLP error, in (0, 1).
         constr_viol_tol: absolute constraint-violation tolerance at convergence
             (IPOPT's default 1e-4).
@@ -101,8 +101,8 @@ class NlpOptions:
 
     def __post_init__(self):
         if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter \
-                or self.max_iter < 0:
-            raise ValueError(f"max_iter must be an integer >= 0, got {self.max_iter!r}")
+                or not 0 <= self.max_iter < 2**31:          # IPOPT counts in a C int
+            raise ValueError(f"max_iter must be an integer in [0, 2**31 - 1], got {self.max_iter}")
         for name in ("tol", "constr_viol_tol", "acceptable_tol", "mu_init", "feasible_tol"):
             val = getattr(self, name)
             if val is None and name not in ("tol", "feasible_tol"):

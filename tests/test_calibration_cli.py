@@ -48,7 +48,10 @@ def test_calibrate_json_and_coefficient_file(datafile, tmp_path, capsys):
     assert res["solver_status"] == ("Solve_Succeeded" if res["success"]
                                     else "Maximum_Iterations_Exceeded")
     assert res["cost"]["fitted"] <= res["cost"]["paper"]
-    params = load_params(out, "control-oriented", n_links=4)
+    # a fit that did not converge is written beside the asked name, its status inside
+    written = out if res["success"] else tmp_path / "fit.partial.toml"
+    assert written.is_file() and out.exists() == res["success"]
+    params = load_params(written, "control-oriented", n_links=4)
     # the held-out error, recomputed from its definition: the control-oriented model
     # with the file's coefficients, joint amplitude k alpha, against the reference run
     data, _ = datafile

@@ -47,8 +47,10 @@ def test_transcription_rejects_bad_input(kwargs, match):
 def test_solver_options_rejected_and_passed():
     with pytest.raises(ValueError, match=r"tol must be in \(0, 1\)"):
         SolverOptions(tol=0.0)
-    with pytest.raises(ValueError, match="max_iter must be an integer >= 0"):
+    with pytest.raises(ValueError, match=r"max_iter must be an integer in \[0, 2\*\*31 - 1\]"):
         SolverOptions(max_iter=-1)
+    with pytest.raises(ValueError, match="max_iter must be an integer in"):
+        SolverOptions(max_iter=10**12)          # IPOPT's counter is a C int
     opts = SolverOptions(max_iter=7, extra={"acceptable_iter": 3}).to_casadi()
     assert opts["ipopt"]["max_iter"] == 7 and opts["ipopt"]["acceptable_iter"] == 3
 

@@ -345,8 +345,13 @@ class CalibrationData:
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"calibration data file {path} does not exist")
-        with xr.open_dataset(path, engine="scipy") as ds:
-            ds = ds.load()
+        try:
+            with xr.open_dataset(path, engine="scipy") as ds:
+                ds = ds.load()
+        except (TypeError, ValueError, OSError) as err:      # not (or a damaged) netCDF 3
+            words = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise ValueError(f"calibration data file {path} cannot be read as netCDF: "
+                             f"{words}") from None
         for key in ("gaits", "source_model", "n_links", "samples_per_period"):
             if key not in ds.attrs:
                 raise ValueError(f"{path}: not a snakeocp calibration data file "
@@ -394,8 +399,9 @@ def generate_data(specs, *, n_links: int = 10, samples_per_period: int = 16,
     specs = list(specs)
     if not specs:
         raise ValueError("the gait set is empty: give at least one gait")
-    if int(samples_per_period) != samples_per_period or samples_per_period < 4:
-        raise ValueError(f"samples_per_period must be an integer >= 4, got {samples_per_period}")
+    if int(samples_per_period) != samples_per_period or not 4 <= samples_per_period <= 10_000:
+        raise ValueError(f"samples_per_period must be an integer in [4, 10000], got "
+                         f"{samples_per_period}")
     key = canonical_model_name(source)
     if key is None:
         raise ValueError(f"source must be 'complex' or 'control-oriented', got {source!r}")

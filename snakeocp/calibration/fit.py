@@ -200,8 +200,8 @@ def _check_settings(amplitude_map, amplitude_power, filter, substeps, bound_fact
                          "'per-pattern')")
     if filter not in FILTERS:
         raise ValueError(f"filter must be one of {FILTERS}, got {filter!r}")
-    if int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+    if int(substeps) != substeps or not 1 <= substeps <= 1000:
+        raise ValueError(f"substeps must be an integer in [1, 1000], got {substeps!r}")
     if not (math.isfinite(bound_factor) and bound_factor > 1):
         raise ValueError(f"bound_factor must be > 1, got {bound_factor!r}")
     if hessian not in ("gauss-newton", "exact"):

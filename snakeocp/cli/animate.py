@@ -92,8 +92,9 @@ OUTPUTS = {"out": Output((".gif", ".mp4"), create_parents=True)}
 
 def _check_sizes(args) -> None:
     """Refuse frame rates, sizes and snapshot times out of range (before simulating)."""
-    for name, value, lo, hi in (("--fps", args.fps, 0.0, 240.0),
-                                ("--speedup", args.speedup, 0.0, 1e6),
+    if not (math.isfinite(args.fps) and 0.1 <= args.fps <= 240.0):   # GIF: <= 65 s a frame
+        raise ValueError(f"--fps must be in [0.1, 240], got {args.fps!r}")
+    for name, value, lo, hi in (("--speedup", args.speedup, 0.0, 1e6),
                                 ("--dpi", args.dpi, 0.0, 1200.0)):
         if not (math.isfinite(value) and lo < value <= hi):
             raise ValueError(f"{name} must be in ({lo:g}, {hi:g}], got {value!r}")

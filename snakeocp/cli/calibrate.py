@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 from pathlib import Path
 
 from ._common import (IterationLog, Progress, add_json_flag, declared_model, emit_json, info,
                       record_resolved, warn, warn_all)
-from ._output import Output, atomic_write
+from ._output import Output, atomic_write, partial_path
 
 
 def _fixed(text: str):
@@ -104,6 +105,7 @@ def run(args) -> int:
     from ..coefficients import save_coefficient_file
     from ..params import ControlOrientedParams
     from ..progress import iteration_progress
+    from ..status import watch_interrupts
 
     free = tuple(s.strip() for s in args.free.split(",") if s.strip())
     check_coefficients(free, dict(args.fix))           # before minutes of data generation
@@ -122,13 +124,16 @@ def run(args) -> int:
         kstart = kstart * args.start_factor
     info(f"fitting {', '.join(free) or 'no coefficients'} "
          f"(amplitude map: {args.amplitude_map}) to {len(data.train)} training gaits")
-    with iteration_progress(IterationLog("calibrate")):
+    with watch_interrupts() as interrupt, iteration_progress(IterationLog("calibrate")), \
+            _data_kept_on_interrupt(args):
         result = fit(data, free=free, start=start, fixed=dict(args.fix) or None,
                      amplitude_map=args.amplitude_map, amplitude_map_start=kstart,
                      amplitude_power=args.amplitude_power,
                      filter=args.filter, substeps=args.substeps, max_iter=args.max_iter,
                      hessian=args.hessian, bound_factor=args.bound_factor,
                      verbose=args.verbose and not args.json, raise_on_failure=False)
+    if interrupt.fired:
+        return _interrupted(args, result)
     info(f"{result.message} ({result.wall_time:.1f} s)")
     if result.at_bound:
         warn(f"{', '.join(result.at_bound)} ended on the bound "
@@ -142,12 +147,15 @@ def run(args) -> int:
     out["status"] = result.status.value
     out["message"] = result.message
     out["success"] = result.success
-    if args.out:
-        with atomic_write(args.out) as tmp:
-            save_coefficient_file(tmp, "control-oriented", coeffs)
-        path = Path(args.out)
-        out["coefficient_file"] = str(path)
-        info(f"wrote {path}")
+    if args.out:          # a fit that did not converge goes beside the asked name
+        path = Path(args.out if result.success else partial_path(args.out))
+        extra = {} if result.success else {"status": result.status.value,
+                                           "message": result.message}
+        with atomic_write(path) as tmp:
+            save_coefficient_file(tmp, "control-oriented", coeffs, **extra)
+        out["coefficient_file" if result.success else "partial_file"] = str(path)
+        info(f"wrote {path}" + ("" if result.success else " (not converged: the best "
+                                                           "iterate, not an optimum)"))
     if args.json:
         emit_json(out)
     else:
@@ -161,6 +169,38 @@ def run(args) -> int:
                          f"{s['max_abs_velocity_error_percent']:.2f} %, max orientation RMS "
                          f"{s['max_orientation_rms_deg']:.2f} deg")
     return 0 if result.success else 1
+
+
+@contextlib.contextmanager
+def _data_kept_on_interrupt(args):
+    """Say, when Ctrl-C stops the fit before IPOPT runs, where the data were kept."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        if args.data:
+            info(f"calibrate: interrupted before the fit ran; the data are kept in {args.data}")
+        raise
+
+
+def _interrupted(args, result) -> int:
+    """Ctrl-C during the fit: the best iterate IPOPT visited beside the asked name
+    (``NAME.partial.toml``, its status inside), the data file kept; exit 130."""
+    from ..coefficients import save_coefficient_file
+
+    kept = [f"the data in {args.data}"] if args.data else []
+    coeffs = result.coefficient_table()
+    if args.out:
+        path = partial_path(args.out)
+        with atomic_write(path) as tmp:
+            save_coefficient_file(tmp, "control-oriented", coeffs, status="interrupted",
+                                  message=f"interrupted by the user; {result.message}")
+        kept.append(f"the best iterate in {path}")
+    info(f"calibrate: interrupted; kept {' and '.join(kept) or 'nothing (no --out, --data)'}")
+    if args.json:
+        emit_json({"status": "interrupted", "message": result.message,
+                   "coefficients": coeffs, "partial_file": str(path) if args.out else None,
+                   "data_file": args.data})
+    return 130
 
 
 def _data(args):

@@ -195,6 +195,25 @@ def _describe_limits(limits) -> str:
     return "optimise-gait: active limits: " + "; ".join(parts)
 
 
+def _write_partial(sol, summary, out) -> None:
+    """The iterate of a solve that did not succeed, beside ``out`` (``o.partial.csv``
+    starting with ``# status:`` and ``# message:`` lines, or ``.json`` with them in
+    its summary), never under it."""
+    path = partial_path(out)
+    with atomic_write(path) as tmp:
+        sol.save_trajectory(tmp)
+        if tmp.suffix.lower() == ".json":
+            data = json.loads(tmp.read_text())
+            data["summary"].update(status=summary["status"], message=summary["message"])
+            tmp.write_text(json.dumps(data))
+        else:
+            words = " ".join(str(summary["message"]).split())
+            tmp.write_text(f"# status: {summary['status']}\n# message: {words}\n"
+                           + tmp.read_text())
+    summary["partial_file"] = str(path)
+    info(f"wrote the iterate IPOPT had reached to {path} (not an optimum)")
+
+
 def _interrupted(sol, summary, out, as_json) -> int:
     """Ctrl-C stopped IPOPT: the last kept iterate goes beside ``out`` (never under it),
     marked as interrupted; exit 130."""
@@ -203,19 +222,7 @@ def _interrupted(sol, summary, out, as_json) -> int:
     summary.update(status=str(Status.INTERRUPTED), success=False,
                    message=f"interrupted by the user; {sol.message}")
     if out:
-        path = partial_path(out)
-        with atomic_write(path) as tmp:
-            sol.save_trajectory(tmp)
-            if tmp.suffix.lower() == ".json":
-                data = json.loads(tmp.read_text())
-                data["summary"].update(status=summary["status"], message=summary["message"])
-                tmp.write_text(json.dumps(data))
-            else:
-                words = " ".join(summary["message"].split())
-                tmp.write_text(f"# status: interrupted\n# message: {words}\n"
-                               + tmp.read_text())
-        summary["partial_file"] = str(path)
-        info(f"wrote the iterate IPOPT had reached to {path}")
+        _write_partial(sol, summary, out)
     info(f"optimise-gait: interrupted ({sol.message})")
     if as_json:
         emit_json(summary)
@@ -327,7 +334,9 @@ def run(args) -> int:
     out = args.out or (_FREE_DEFAULT if args.pattern == "free" else None)
     if interrupt.fired:
         return _interrupted(sol, summary, out, args.json)
-    if out:
+    if out and not sol.success:         # a failed solve goes beside the asked name
+        _write_partial(sol, summary, out)
+    elif out:
         with atomic_write(out) as tmp:
             sol.save_trajectory(tmp)
         path = Path(out)

@@ -120,9 +120,13 @@ def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = 
     delta = (DEFAULT_LOOKAHEAD_LENGTHS * robot_length(model, params) if lookahead is None
              else float(lookahead))
     wn, zeta = triple_pole(U, delta)
-    heading = HeadingController.design(
-        U, natural_frequency=wn if natural_frequency is None else natural_frequency,
-        damping=zeta if damping is None else damping, offset_limit=offset_limit)
+    try:
+        heading = HeadingController.design(
+            U, natural_frequency=wn if natural_frequency is None else natural_frequency,
+            damping=zeta if damping is None else damping, offset_limit=offset_limit)
+    except ValueError as err:
+        raise ValueError(f"{err} (lookahead Delta = {delta!r} m, design speed U = {U!r} "
+                         "m/s)") from None
     if guidance == "los":
         if integral_gain:
             raise ValueError("an integral gain sigma needs guidance='ilos'")

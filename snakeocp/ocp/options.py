@@ -73,8 +73,9 @@ class SolverOptions:
 
     def __post_init__(self):
         if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter \
-                or self.max_iter < 0:
-            raise ValueError(f"max_iter must be an integer >= 0, got {self.max_iter!r}")
+                or not 0 <= self.max_iter < 2**31:
+            raise ValueError(f"max_iter must be an integer in [0, 2**31 - 1], got "
+                             f"{self.max_iter!r}")
         for name in ("tol", "constr_viol_tol", "acceptable_tol", "mu_init", "feasible_tol"):
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and 0 < val < 1):
