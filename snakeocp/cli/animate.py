@@ -6,7 +6,8 @@ import math
 from pathlib import Path
 
 from ..params import MODEL_NAMES
-from ._common import Progress, add_json_flag, check_validity, emit_json, info, record_resolved
+from ._common import (Progress, add_json_flag, check_validity, emit_json, info,
+                      record_resolved, warn)
 from ._output import Output, atomic_write, partial_path
 from .simulate import add_gait_arguments, resolve_run
 
@@ -81,7 +82,7 @@ def _simulate(args, model_name, path=None):
     traj = simulate(model, gait, ctrl, timepts=timepts, params=params, solver=args.solver,
                     rtol=args.rtol, atol=args.atol, progress=prog, raise_on_failure=False)
     if not traj.success:
-        info(f"warning: {traj.message}; animating what was computed")
+        warn(f"{traj.message}; animating what was computed")
     check_validity(model, traj, scheduled=getattr(args, "schedule_details", None) is not None)
     return traj
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from ._common import (add_json_flag, check_validity, emit_json, given, info, model_params,
-                      record_resolved)
+                      record_resolved, warn)
 from ._output import Output, atomic_write, partial_path
 from ._schedule import load_schedule_arg
 
@@ -177,7 +177,7 @@ def run(args) -> int:
         out["output_file" if res.success else "partial_file"] = str(target)
         info(f"wrote {target}" + ("" if res.success else " (the run failed: partial result)"))
     if not res.success:
-        info(f"warning: {res.message}")
+        warn(res.message)
     if args.json:
         emit_json(out)
     else:
@@ -213,7 +213,7 @@ def _stability(args, setup, law, path, res, find_path_orbit):
     orbit = find_path_orbit(setup.model, setup.gait, law, path, setup.params, setup.controller,
                             initial=y, raise_on_failure=False)
     if not orbit.success:
-        info(f"warning: {orbit.message}")
+        warn(orbit.message)
     info(f"orbit: {'stable' if orbit.stable else 'NOT stable'}, largest nontrivial multiplier "
          + (f"{max(f['modulus'] for f in orbit.floquet if not f['trivial']):.4f}"
             if orbit.floquet else "n/a"))

@@ -7,7 +7,7 @@ import math
 import time
 
 from ._common import (add_json_flag, check_validity, emit_json, given, info, model_params,
-                      record_resolved)
+                      record_resolved, warn)
 from ._output import Output, atomic_write, partial_path
 
 #: the files this command writes (checked before the run, see snakeocp.cli._output)
@@ -146,7 +146,7 @@ def run(args) -> int:
         out["output_file" if res.success else "partial_file"] = str(target)
         info(f"wrote {target}" + ("" if res.success else " (the run failed: partial result)"))
     if not res.success:
-        info(f"warning: {res.message}")
+        warn(res.message)
     if args.json:
         emit_json(out)
     else:
