@@ -11,6 +11,7 @@ preset (``default_params``) is always the caller's.
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -65,7 +66,7 @@ def from_record(functions: dict, data: dict, default_params) -> Model:
     (Functions given as :class:`~snakeocp.compiled.graphs.DeferredFunction` are
     deserialised when first used)."""
     deferred = {k: v for k, v in functions.items() if not isinstance(v, ca.Function)}
-    kwargs = {k: (None if k in deferred else v) for k, v in functions.items()}
+    kwargs: dict[str, Any] = {k: (None if k in deferred else v) for k, v in functions.items()}
     for f in dataclasses.fields(Model):
         if f.name not in data:
             continue
