@@ -3,8 +3,10 @@
 Each sub-command lives in its own module in this package and exposes
 ``register(subparsers)``; :data:`COMMANDS` lists them. Conventions: ``--json``
 prints exactly one JSON object on stdout in SI units (keys ending in ``_deg``
-are degrees); human-readable output and progress go to stderr, progress bars
-only when stderr is a terminal (``--no-progress`` on every command turns them
+are degrees), with the run's ``warnings`` (``{quantity, value, range, unit,
+message}``, see :mod:`snakeocp.validity`); human-readable output, warnings and
+progress go to stderr, progress bars (tqdm) only when stderr is a terminal,
+IPOPT's iterations as log lines (``--no-progress`` on every command turns both
 off). Exit status: 0 success, 1 a failed solve or run (what was computed is
 kept), 2 bad input (the message names the parameter or file), 3 an internal
 error (a bug: one line on stderr, the traceback in a log file), 130 Ctrl-C.
