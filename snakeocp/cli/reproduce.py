@@ -34,6 +34,11 @@ def run(args) -> int:
     Args:
         args: the parsed (and configuration-resolved) command-line arguments.
     """
+    from ..simulate import MIN_ATOL
+    if not 0 < args.rtol < 1:             # before minutes of simulation, as simulate checks
+        raise ValueError(f"--rtol must be in (0, 1), got {args.rtol!r}")
+    if not MIN_ATOL <= args.atol < 1:
+        raise ValueError(f"--atol must be in [{MIN_ATOL:g}, 1), got {args.atol!r}")
     summary = reproduce_figures(args.out, rtol=args.rtol, atol=args.atol, progress=info)
     info(f"wrote {args.out}/fig5.png, fig6.png, summary.md, summary.json")
     info(open(f"{args.out}/summary.md").read())
