@@ -66,8 +66,11 @@ class OffsetSchedule:
 
     def __post_init__(self):
         ivs = []
+        if isinstance(self.intervals, (str, bytes)) or not hasattr(self.intervals, "__iter__"):
+            raise TypeError(f"intervals must be a sequence of (t_start, t_end, value), got "
+                            f"{self.intervals!r}")
         for k, iv in enumerate(self.intervals):
-            if len(iv) != 3:
+            if isinstance(iv, (str, bytes)) or not hasattr(iv, "__len__") or len(iv) != 3:
                 raise ValueError(f"offset interval {k} must be (t_start, t_end, value), got {iv!r}")
             a, b, v = (check_finite(f"offset interval {k}", float(z)) for z in iv)
             if not b > a:

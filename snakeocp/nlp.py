@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .params import check_integer
 from .progress import report_iteration
 from .status import Status
 
@@ -100,9 +101,7 @@ class NlpOptions:
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter \
-                or not 0 <= self.max_iter < 2**31:          # IPOPT counts in a C int
-            raise ValueError(f"max_iter must be an integer in [0, 2**31 - 1], got {self.max_iter}")
+        check_integer("max_iter", self.max_iter, 0, 2**31 - 1)   # IPOPT counts in a C int
         for name in ("tol", "constr_viol_tol", "acceptable_tol", "mu_init", "feasible_tol"):
             val = getattr(self, name)
             if val is None and name not in ("tol", "feasible_tol"):

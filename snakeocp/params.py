@@ -21,6 +21,7 @@ __all__ = [
     "check_finite",
     "check_positive",
     "check_nonnegative",
+    "check_integer",
     "MODEL_NAMES",
     "canonical_model_name",
     "params_class",
@@ -99,14 +100,36 @@ def _warn_no_propulsion(c_t: float, c_n: float) -> None:
                       UserWarning, stacklevel=3)
 
 
+def check_integer(name: str, value, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as an int, or a TypeError/ValueError naming ``name`` unless it is a
+    whole number (not a bool) in ``[low, high]``.
+
+    Args:
+        name: the parameter's name, as the message shows it.
+        value: the number to check (an int, or a float with a whole value).
+        low, high: the allowed range (None: unbounded on that side).
+    """
+    if isinstance(value, (bool, str, bytes)) or not isinstance(value, (int, float, np.number)):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}")
+    if not (math.isfinite(value) and int(value) == value):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    value = int(value)
+    if (low is not None and value < low) or (high is not None and value > high):
+        bracket = f"[{'-inf' if low is None else low}, {'inf' if high is None else high}]"
+        raise ValueError(f"{name} must be in {bracket}, got {value}")
+    return value
+
+
 def _check_current(current) -> tuple[float, float]:
-    if len(current) != 2:
+    if isinstance(current, (str, bytes)) or not hasattr(current, "__len__") \
+            or len(current) != 2:
         raise ValueError(f"current must be (V_x, V_y) in m/s, got {current!r}")
     return (check_finite("current[0]", current[0]), check_finite("current[1]", current[1]))
 
 
 def _check_links(n_links: int) -> int:
-    if isinstance(n_links, bool) or int(n_links) != n_links:
+    if isinstance(n_links, bool) or not isinstance(n_links, (int, float, np.number)) \
+            or not math.isfinite(n_links) or int(n_links) != n_links:
         raise ValueError(f"n_links must be an integer >= 2, got {n_links!r}")
     n_links = int(n_links)
     if not 2 <= n_links <= 100:

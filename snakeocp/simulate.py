@@ -100,7 +100,11 @@ def _explain(err: Exception, max_steps: int) -> str:
 
 
 def _validate_timepts(timepts) -> np.ndarray:
-    t = np.asarray(timepts, dtype=float).ravel()
+    try:
+        t = np.asarray(timepts, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise TypeError(f"timepts must be an increasing sequence of times [s], got "
+                        f"{timepts!r}") from None
     if t.size < 2:
         raise ValueError("timepts must hold at least two times")
     if not np.all(np.isfinite(t)):
@@ -150,10 +154,13 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
             for a caller that saves them.
     """
     controller = controller or JointPD()
-    _check_arguments(model, gait, controller, solver, rtol, atol, max_steps)
+    _check_arguments(model, gait, controller, solver, rtol, atol, max_steps, progress)
     t_all = _validate_timepts(timepts)
     p = model.params_vector(params)
-    x = np.zeros(model.n_x) if x0 is None else np.asarray(x0, dtype=float).ravel()
+    try:
+        x = np.zeros(model.n_x) if x0 is None else np.asarray(x0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise TypeError(f"x0 must be a vector of {model.n_x} numbers, got {x0!r}") from None
     if x.size != model.n_x:
         raise ValueError(f"x0 must have {model.n_x} entries ({model.name} model), got {x.size}")
     if not np.all(np.isfinite(x)):
@@ -173,7 +180,8 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
 MIN_ATOL = 1e-20
 
 
-def _check_arguments(model, gait, controller, solver, rtol, atol, max_steps) -> None:
+def _check_arguments(model, gait, controller, solver, rtol, atol, max_steps,
+                     progress=None) -> None:
     """TypeError/ValueError naming the argument of :func:`simulate` that is wrong."""
     for name, value, kind in (("model", model, Model), ("gait", gait, Gait),
                               ("controller", controller, JointPD)):
@@ -190,6 +198,9 @@ def _check_arguments(model, gait, controller, solver, rtol, atol, max_steps) -> 
         if not (math.isfinite(tol) and inside):
             bracket = "(0, 1)" if low == 0 else f"[{low:g}, 1)"
             raise ValueError(f"{name} must be in {bracket}, got {tol!r}")
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be callable as progress(t_reached, t_final), got "
+                        f"{type(progress).__name__} {progress!r}")
     if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)):
         raise TypeError(f"max_steps must be an integer, got {max_steps!r}")
     if max_steps < 1:

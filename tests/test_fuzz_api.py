@@ -217,3 +217,69 @@ def test_a_listener_that_is_not_a_dask_scheduler_fails_within_the_timeout(tmp_pa
     assert "Traceback" not in err
     assert took < 1.0 + 1.5, took               # the connect timeout, plus building the spec
     assert not (tmp_path / "s.jsonl").exists()
+
+
+# ---------------------------------------------------------------- a generated API fuzz
+_BAD = {"str": "x", "nan": float("nan"), "inf": float("inf"), "neg": -1, "zero": 0,
+        "bool": True, "list": [1, 2]}
+#: the public entry points and a valid call of each; every keyword argument with a
+#: default (or given here) is fuzzed
+_CHEAP = ["Gait", "JointPD", "OffsetSchedule", "ControlOrientedParams", "ComplexParams",
+          "SweepSpec", "DirectCollocation", "SolverOptions", "GaitProblem"]
+
+
+def _entry_points():
+    from snakeocp import ComplexParams
+    from snakeocp.analysis import analyse_straight
+    from snakeocp.gaits import OffsetSchedule
+    from snakeocp.ocp import DirectCollocation, GaitProblem, SolverOptions
+    from snakeocp.sweeps import SweepSpec
+
+    m = make_model("control-oriented", ControlOrientedParams.paper(3))
+    return {
+        "Gait": (Gait, (), {"amplitude": 0.05}),
+        "JointPD": (JointPD, (), {}),
+        "OffsetSchedule": (OffsetSchedule, (), {}),
+        "ControlOrientedParams": (ControlOrientedParams, (), {}),
+        "ComplexParams": (ComplexParams, (), {}),
+        "SweepSpec": (SweepSpec, (), {"model": "control-oriented", "grid": {"alpha": [0.01]}}),
+        "DirectCollocation": (DirectCollocation, (), {}),
+        "SolverOptions": (SolverOptions, (), {}),
+        "GaitProblem": (GaitProblem, (m,), {"objective": "speed", "pattern": "lateral"}),
+        "simulate": (simulate, (m, Gait(amplitude=0.05)), {"timepts": [0, 0.2, 0.4]}),
+        "analyse_straight": (analyse_straight, (m,), {}),
+        "make_model": (make_model, ("control-oriented",), {}),
+    }
+
+
+def _api_cases():
+    import inspect
+    cases = []
+    for name, (fn, args, kw) in _entry_points().items():
+        for pname, p in inspect.signature(fn).parameters.items():
+            if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+                continue
+            if p.default is inspect.Parameter.empty and pname not in kw:
+                continue
+            for label in _BAD:
+                cases.append(pytest.param(name, pname, label, id=f"{name}|{pname}|{label}",
+                                          marks=() if name in _CHEAP else pytest.mark.slow))
+    return cases
+
+
+@pytest.mark.parametrize("name, pname, label", _api_cases())
+def test_fuzzed_api_call_is_taken_or_refused_naming_the_argument(name, pname, label):
+    """A wrong type or value is either accepted or a TypeError/ValueError whose message
+    names the argument: never an AttributeError, OverflowError, KeyError, a CasADi
+    error or a message that does not say which argument is wrong."""
+    import warnings
+    fn, args, kw = _entry_points()[name]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fn(*args, **{**kw, pname: _BAD[label]})
+    except (TypeError, ValueError) as err:
+        words = str(err)
+        assert pname in words or pname.replace("_", " ") in words \
+            or (name == "OffsetSchedule" and "offset interval" in words), words
+

@@ -42,6 +42,9 @@ def make_model(name: str, params=None, **options) -> Model:
         raise ValueError(f"model must be 'complex' or 'control-oriented', got {name!r}")
     params = params if params is not None else paper_params(key, 10)
     known = tuple(PARAMS_CLASSES.values())
+    if isinstance(params, (str, bytes, bool, int, float, list, tuple, dict)):
+        raise TypeError(f"params must be a {PARAMS_CLASSES[key].__name__} (or None), got "
+                        f"{type(params).__name__} {params!r}")
     if isinstance(params, known) and not isinstance(params, PARAMS_CLASSES[key]):
         raise TypeError(f"params must be {PARAMS_CLASSES[key].__name__} for the {key} model, "
                         f"got {type(params).__name__}")

@@ -157,7 +157,11 @@ class Model:
                     f"params.n_links = {params.n_links} but the model was built for "
                     f"n_links = {self.n_links}")
             return np.asarray(params.vector(), dtype=float)
-        p = np.asarray(params, dtype=float).ravel()
+        try:
+            p = np.asarray(params, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise TypeError(f"params must be None, a params dataclass or {self.n_p} numbers "
+                            f"{self.param_names}, got {params!r}") from None
         if p.size != self.n_p:
             raise ValueError(f"params must have {self.n_p} entries {self.param_names}, "
                              f"got {p.size}")

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..params import check_integer
 from .transcription import TranscribedNLP
 
 __all__ = ["DirectCollocation", "SCHEMES", "lagrange_values"]
@@ -63,6 +64,7 @@ class DirectCollocation:
     def __post_init__(self):
         for name, val, lo, hi in (("intervals", self.intervals, 2, 2000),
                                   ("degree", self.degree, 1, 9)):
+            check_integer(name, val)                       # a whole number, named if not
             if isinstance(val, bool) or int(val) != val or not lo <= int(val) <= hi:
                 raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {val!r}")
             object.__setattr__(self, name, int(val))

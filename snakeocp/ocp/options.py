@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ..nlp import NlpOptions
+from ..params import check_integer
 
 __all__ = ["SolverOptions"]
 
@@ -72,6 +73,10 @@ class SolverOptions:
     feasible_tol: float = 1e-6
 
     def __post_init__(self):
+        check_integer("max_iter", self.max_iter)
+        check_integer("print_level", self.print_level)
+        if self.blas_threads is not None:
+            check_integer("blas_threads", self.blas_threads)
         if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter \
                 or not 0 <= self.max_iter < 2**31:
             raise ValueError(f"max_iter must be an integer in [0, 2**31 - 1], got "

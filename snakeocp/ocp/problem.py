@@ -123,8 +123,15 @@ class GaitProblem:
                            _opt_positive("power_budget", self.power_budget, "W"))
         object.__setattr__(self, "speed", _opt_positive("speed", self.speed, "m/s"))
         check_positive("power_smoothing", self.power_smoothing, "W")
-        if not (math.isfinite(self.smoothing) and self.smoothing >= 0):
+        if check_finite("smoothing", self.smoothing) < 0:
             raise ValueError(f"smoothing must be >= 0, got {self.smoothing!r}")
+        for name in ("frequency_bounds", "phase_bounds"):
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") \
+                    or len(value) != 2:
+                raise TypeError(f"{name} must be a pair (low, high), got {value!r}")
+        if not isinstance(self.controller, JointPD):
+            raise TypeError(f"controller must be a JointPD, got {type(self.controller).__name__}")
         lo, hi = (check_finite("frequency_bounds", v) for v in self.frequency_bounds)
         if not 0 < lo < hi:
             raise ValueError(f"frequency_bounds must satisfy 0 < omega_min < omega_max "
@@ -146,6 +153,9 @@ class GaitProblem:
             self._check_schedule()
 
     def _check_schedule(self) -> None:
+        if not hasattr(self.schedule, "n_links"):
+            raise TypeError(f"schedule must be a snakeocp.calibration.Schedule, got "
+                            f"{type(self.schedule).__name__} {self.schedule!r}")
         if self.model.joint.is_angle:
             raise ValueError(f"a gait schedule sets the control-oriented model's "
                              f"coefficients; it does not apply to the {self.model.name} model")

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..gaits import Gait
 from ..nlp import NlpOutcome, solve_nlp
+from ..params import check_integer
 from ..status import RAISE_ON_FAILURE, SolveFailure, Status, check_result
 from ._blas import blas_threads
 from .collocation import DirectCollocation
@@ -236,6 +237,7 @@ def solve_gait(problem: GaitProblem, transcription: DirectCollocation | None = N
                             + f", got {type(value).__name__} {value!r}")
     tr = transcription or DirectCollocation()
     options = options or SolverOptions()
+    check_integer("refine", refine)
     if isinstance(refine, bool) or int(refine) != refine or refine < 1:
         raise ValueError(f"refine must be an integer >= 1, got {refine!r}")
     sol = _solve_once(problem, tr, options, initial_gait, warm_start, refine)

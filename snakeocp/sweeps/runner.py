@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Callable
 from urllib.parse import urlparse
 
+from ..params import check_integer
 from .evaluate import evaluate_point
 from .spec import SweepSpec
 from .store import SweepStore
@@ -159,6 +160,8 @@ def run_sweep(spec: SweepSpec, path, *, workers: int | None = None,
     """
     if not isinstance(spec, SweepSpec):
         raise TypeError("spec must be a SweepSpec")
+    if workers is not None:
+        check_integer("workers", workers)
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers
                                 or workers < 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..gaits import PATTERNS
+from ..params import check_finite, check_integer
 from ..scenarios import PAPER_AMPLITUDE
 from .parameters import (GAIT_PARAMETERS, MODELS, base_values, canonical_name, check_value,
                          inert_names, joint_layout, model_key, switch_options,
@@ -192,6 +193,8 @@ class SweepSpec:
         for name in random:
             if name in given_base:
                 raise ValueError(f"{name!r} is both fixed in base and random")
+        check_integer("seed", self.seed)
+        check_integer("samples", self.samples)
         if random:
             if isinstance(self.samples, bool) or int(self.samples) != self.samples \
                     or self.samples < 1:
@@ -246,6 +249,9 @@ class SweepSpec:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v < 1):
                 raise ValueError(f"{name} must be in (0, 1), got {v!r}")
+        for name in ("periods", "average_periods", "steady_tol"):
+            check_finite(name, getattr(self, name))
+        check_integer("samples_per_period", self.samples_per_period)
         if not (math.isfinite(self.periods) and self.periods > 0):
             raise ValueError(f"periods must be > 0, got {self.periods!r}")
         if not (math.isfinite(self.average_periods) and 1 <= self.average_periods):
