@@ -209,9 +209,10 @@ def test_calibrate_warns_on_gaits_its_fitted_model_runs_at_large_angles(tmp_path
              GaitSpec("small", "lateral", math.radians(8), role="test", **kw)]
     path = generate_data(specs, n_links=4, samples_per_period=8).to_netcdf(tmp_path / "d.nc")
     out = tmp_path / "fit.toml"
-    main(["calibrate", "--data", str(path), "--json", "--no-identifiability", "--max-iter",
-          "2", "--free", "c_n", "--amplitude-map", "fixed", "--out", str(out)])
+    rc = main(["calibrate", "--data", str(path), "--json", "--no-identifiability",
+               "--max-iter", "100", "--free", "c_n", "--amplitude-map", "fixed", "--out", str(out)])
     cap = capsys.readouterr()
+    assert rc == 0, cap.err           # converged: the file (and its settings) are written
     got = json.loads(cap.out)
     assert "calibrate: IPOPT iteration 0: objective" in cap.err       # issue 14 item 11
     (w,) = [w for w in got["warnings"] if w["quantity"] == "link_angle"]
