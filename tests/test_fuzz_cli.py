@@ -210,8 +210,15 @@ def all_cases(commands=None) -> list[Case]:
 FAST_LABELS = ("binary", "read-only-folder", "foreign-file")
 
 
+#: commands whose accepted cases take several seconds each (a fit): in the fast set only
+#: through FAST_LABELS
+SLOW_COMMANDS = {"calibrate"}
+
+
 def _fast(case: Case) -> bool:
-    return case.label in FAST_LABELS or zlib.crc32(case.id.encode()) % FAST_SHARE == 0
+    if case.label in FAST_LABELS:
+        return True
+    return case.command not in SLOW_COMMANDS and zlib.crc32(case.id.encode()) % FAST_SHARE == 0
 
 
 # ------------------------------------------------------------------ running one case

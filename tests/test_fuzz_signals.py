@@ -112,7 +112,7 @@ def test_simulate_ctrl_c_keeps_the_partial_trajectory_and_exits_130_within_a_sec
     """The representative fast case: a 20000 s run, SIGINT once it integrates."""
     run = started(["simulate", "--model", "control-oriented", "--t-final", "20000",
                    "--dt", "10", "--out", "x.csv"])
-    run.wait_cpu(4.0)
+    run.wait_cpu(2.5)
     rc, took, err, _ = run.stop(signal.SIGINT)
     assert rc == 130, err
     assert took < 1.0, took                 # SIGINT to 'interrupted' (partial file written)
@@ -123,6 +123,7 @@ def test_simulate_ctrl_c_keeps_the_partial_trajectory_and_exits_130_within_a_sec
     assert "Traceback" not in err and _no_temporary_files(tmp_path)
 
 
+@pytest.mark.slow
 def test_simulate_kill_9_leaves_nothing_under_the_asked_name(tmp_path, started):
     run = started(["simulate", "--model", "control-oriented", "--t-final", "20000",
                    "--dt", "10", "--out", "x.csv"])
