@@ -78,11 +78,39 @@ class _TimedIntegrator:
                 self.totals[k] = self.totals.get(k, 0) + v
         return res
 
+    def buffer(self):
+        """``F.buffer()`` with its evaluation timed (what ``simulate`` calls)."""
+        buf, evaluate = self.F.buffer()
+
+        def timed():
+            before = _numbers(buf)
+            t0 = time.perf_counter()
+            try:
+                evaluate()
+            finally:
+                self.wall += time.perf_counter() - t0
+                self.calls += 1
+                for k, v in _numbers(buf).items():     # a memory's counters add up
+                    self.totals[k] = self.totals.get(k, 0) + v - before.get(k, 0)
+        return buf, timed
+
     def stats(self):
         return self.F.stats()
 
     def get_function(self, *a):
         return self.F.get_function(*a)
+
+    def __getattr__(self, name):                # name_in, sparsity_in, ...: F's
+        return getattr(self.F, name)
+
+
+def _numbers(buf) -> dict:
+    try:
+        stats = buf.stats()
+    except RuntimeError:                         # a memory not set up yet
+        return {}
+    return {k: v for k, v in stats.items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool)}
 
 
 class Instrument:
@@ -95,7 +123,7 @@ class Instrument:
         self.integrators: list[_TimedIntegrator] = []
 
     def __enter__(self):
-        self._orig = sim.ca.integrator
+        self._orig = ca.integrator
 
         def build(name, solver, dae, t0, tout, opts):
             t = time.perf_counter()
@@ -105,11 +133,11 @@ class Instrument:
             self.integrators.append(wrapped)
             return wrapped
 
-        sim.ca.integrator = build
+        ca.integrator = build
         return self
 
     def __exit__(self, *exc):
-        sim.ca.integrator = self._orig
+        ca.integrator = self._orig
 
     def reset(self):
         for F in self.integrators:
