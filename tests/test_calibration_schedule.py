@@ -182,3 +182,50 @@ def test_stability_with_the_paper_schedule_equals_the_plain_run(tmp_path, capsys
                                                            rel=1e-9)
     assert [m["modulus"] for m in sched["floquet_multipliers"]] == pytest.approx(
         [m["modulus"] for m in plain["floquet_multipliers"]], rel=1e-8)
+
+
+def test_training_turns_follow_the_issue():
+    """Issue 12: training turns of 15-20 s with offsets alpha/6 to alpha/4, switched
+    on and off (one positive, one negative per run), inside the run."""
+    specs = training_design(4)
+    assert len(specs) == 2 * (4 + 8)
+    fractions = []
+    for spec in specs:
+        assert len(spec.turns) == 2
+        (a1, b1, f1), (a2, b2, f2) = spec.turns
+        assert f1 > 0 > f2
+        for a, b, f in spec.turns:
+            assert 15.0 <= b - a <= 20.0
+            assert 1 / 6 <= abs(f) <= 1 / 4
+            fractions.append(abs(f))
+        assert b1 < a2 and b2 < spec.duration
+    assert np.ptp(fractions) > 0.05          # drawn, not one value
+    with pytest.raises(ValueError, match="100 s"):
+        training_design(4, duration=70.0)
+
+
+def test_stage1_simulation_agrees_with_the_model_simulator():
+    """Stage 1's RK4 run of the reduced closed loop (joints in closed form, six body
+    states) against the model's own IDAS run of the full closed loop, from rest
+    through two offset switches: heading within 0.05 deg, forward velocity within
+    1e-3 m/s; a run with other turning values differs (negative control)."""
+    from snakeocp.calibration.schedule_design import run_gait
+    from snakeocp.calibration.schedule_stage1 import FREE, RunModel
+    from snakeocp.models import make_model
+    from snakeocp.params import ControlOrientedParams
+
+    base = ControlOrientedParams.paper(10)
+    model = make_model("control-oriented", base)
+    spec = RunSpec(GaitPoint.from_degrees("lateral", 25, 120, 30), 15.0,
+                   ((3.0, 9.0, 0.22), (9.0, 12.0, -0.18)), "check")
+    k, ct, cn, mu, a, b = 0.12, 0.6, 3.0, 1.5, 2.5, 180.0
+    run = RunModel(model, spec, base, FREE)
+    theta, v = run(np.log([k, ct, cn, mu, a, b]))
+    p = base.replace(c_t=ct, c_n=ct + cn, mu_n=mu, lambda_1=a * 1.01, lambda_2=b * 1.01)
+    ref = run_gait(model, spec, p, k)
+    assert np.allclose(run.t, ref.t, rtol=0, atol=1e-12)
+    assert np.abs(theta - ref.heading).max() < math.radians(0.05)
+    assert np.abs(v - ref.forward_velocity).max() < 1e-3
+    assert np.ptp(ref.heading) > math.radians(20)                # it does turn
+    theta2, _ = run(np.log([k, ct, cn, mu, a, 1.2 * b]))
+    assert np.abs(theta2 - ref.heading).max() > math.radians(2)

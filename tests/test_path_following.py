@@ -352,14 +352,16 @@ def fitted_schedule():
     "eel",
     pytest.param("lateral", marks=pytest.mark.xfail(
         strict=True, reason="measured with the default schedule: the control-oriented "
-        "model converges in 26.8 s, the complex one in 18.4 s (1.46x), although the "
-        "scheduled speed is within 3 % (0.238 vs 0.246 m/s)"))])
+        "model converges in 27.05 s, the complex one in 18.4 s (1.47x), with the "
+        "scheduled speed 4 % low (0.235 vs 0.246 m/s); scaling the schedule's "
+        "lambda_1/(1+lambda_3) by 1/4..4 gives 32.7..26.2 s, its turning gain by "
+        "1.2..2 gives 35..45 s (docs/path-following.md)"))])
 def test_calibrated_control_oriented_converges_within_20_percent_of_the_complex_model(
         setups, fitted_schedule, pattern):
     """Issue 13: with the calibrated file (gait schedule at the commanded gait, phi_0
     through the schedule's amplitude map, U the scheduled model's speed) the
     control-oriented model's convergence time is within 20 % of the complex
-    model's (eel: 26.2 s against 23.1 s measured; with the paper's coefficients
+    model's (eel: 25.85 s against 23.1 s measured; with the paper's coefficients
     0.48x, as it swims 1.9x faster)."""
     from snakeocp.guidance.experiments import path_following_setup
 

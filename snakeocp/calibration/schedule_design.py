@@ -23,8 +23,7 @@ from ..simulate import simulate
 from .schedule import ENVELOPE, ENVELOPE_FIXED, GAIT_PARAMETERS, GaitPoint
 
 __all__ = ["SETTLE", "SAMPLES_PER_PERIOD", "RunSpec", "Reference", "training_design",
-           "heldout_design", "reference_run", "run_gait", "period_mean", "heading_error",
-           "heading_filter"]
+           "heldout_design", "reference_run", "run_gait", "period_mean", "heading_error"]
 
 #: runs are compared after this time [s] (the start-up transient of both models)
 SETTLE = 10.0
@@ -97,27 +96,43 @@ def _scale(unit: np.ndarray, pattern: str) -> list[GaitPoint]:
 
 
 def training_design(n_sobol: int = 32, seed: int = 0, corners: bool = True,
-                    duration: float = 60.0, turn: tuple = (25.0, 42.0, 0.2)) -> list[RunSpec]:
+                    duration: float = 120.0, turn: tuple | None = None) -> list[RunSpec]:
     """The training design: per pattern ``n_sobol`` scrambled Sobol points (a power of
-    2) and the 8 corners of the envelope; each run ``duration`` s with one turn
-    (default ``phi_0 = alpha/5`` on ``[25 s, 42 s)``).
+    2) and the 8 corners of the envelope; each run ``duration`` s. By default two
+    turns like the paper's, switched on and off: ``+f1 alpha`` from 40 s and
+    ``-f2 alpha`` from 80 s, each lasting ``d1, d2`` in ``[15, 20]`` s, ``f1, f2`` in
+    ``[1/6, 1/4]`` (drawn per gait from ``seed``); or one given turn. The layout is
+    the held-out runs' (:func:`heldout_design`): eq. (40) cannot slow down in a turn
+    as the complex model does (docs/calibration.md), so a run's mean speed depends
+    on how long it turns, and the training runs turn for as long.
 
     Args:
         n_sobol: Sobol points per pattern (a power of 2).
-        seed: the scrambling seed (pattern j uses ``seed + j``).
+        seed: the scrambling seed (pattern j uses ``seed + j``) and the seed of the
+            turns' fractions and lengths.
         corners: add the 8 corners of the envelope.
-        duration: each run's length [s].
-        turn: ``(t0, t1, fraction)`` of the one turn.
+        duration: each run's length [s] (at least 105 s for the default turns).
+        turn: ``(t0, t1, fraction)`` of one turn for every run, or None (the two
+            turns above).
     """
     from scipy.stats import qmc
 
+    if turn is None and duration < 105.0:
+        raise ValueError(f"the default training turns end by 100 s; duration = {duration} s")
+    rng = np.random.default_rng([seed, 12])
     specs = []
     for j, pat in enumerate(PATTERNS):
         unit = qmc.Sobol(3, scramble=True, seed=seed + j).random(n_sobol)
         if corners:
             unit = np.vstack([unit, np.array(list(np.ndindex(2, 2, 2)), dtype=float)])
         for i, p in enumerate(_scale(unit, pat)):
-            specs.append(RunSpec(p, duration, (tuple(turn),), f"train-{pat}-{i}"))
+            if turn is None:
+                f1, f2 = rng.uniform(1 / 6, 1 / 4, 2)
+                d1, d2 = rng.uniform(15.0, 20.0, 2)
+                turns = ((40.0, 40.0 + float(d1), float(f1)), (80.0, 80.0 + float(d2), -float(f2)))
+            else:
+                turns = (tuple(turn),)
+            specs.append(RunSpec(p, duration, turns, f"train-{pat}-{i}"))
     return specs
 
 
@@ -248,25 +263,3 @@ def heading_error(t: np.ndarray, theta: np.ndarray, theta_ref: np.ndarray, perio
     _, b = period_mean(t, np.unwrap(theta_ref), period)
     m = tc >= min(start, 0.5 * tc[-1])
     return float(np.sqrt(np.mean((a[m] - b[m]) ** 2)))
-
-
-def heading_filter(t: np.ndarray, f: np.ndarray, a: float) -> np.ndarray:
-    """``g`` with ``g'' + a g' = f``, ``g(0) = g'(0) = 0``, f linear between samples
-    (exact for the mean of each interval).
-
-    Args:
-        t: sample times [s] (uniform).
-        f: the forcing at the samples.
-        a: the damping [1/s] (> 0).
-    """
-    h = t[1] - t[0]
-    e = math.exp(-a * h)
-    c1 = (1 - e) / a
-    c2 = (h - c1) / a
-    fbar = 0.5 * (f[1:] + f[:-1])
-    g = np.zeros_like(t)
-    w = 0.0
-    for k in range(len(fbar)):
-        g[k + 1] = g[k] + c1 * w + c2 * fbar[k]
-        w = e * w + c1 * fbar[k]
-    return g

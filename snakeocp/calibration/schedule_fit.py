@@ -2,17 +2,16 @@
 
 This first version fits in **two stages** (not one joint NLP):
 
-1. *Per gait.* For every gait of a space-filling training design (scrambled
-   Sobol points over the envelope, plus its corners) the reference model runs
-   once; then the amplitude map k, ``lambda_1/(1+lambda_3)`` and
+1. *Per gait* (:mod:`.schedule_stage1`). For every gait of a space-filling
+   training design (scrambled Sobol points over the envelope, plus its
+   corners; 120 s runs with two turns like the held-out runs') the reference
+   model runs once; then the amplitude map k, ``lambda_1/(1+lambda_3)`` and
    ``lambda_2/(1+lambda_3)`` are found so that the control-oriented model
    (c_t, c_n, mu_n held at the base values: finding 3 of docs/calibration.md,
-   they are nearly interchangeable with the map) matches the reference's mean
-   forward speed (secant in log k) and its period-mean heading (the heading of
-   eq. (40f) is ``theta'' + a theta' = b f(t)``, ``f = v_t ebar^T phi/(N-1)``;
-   given one run, the heading for other ``(a, b)`` is predicted by filtering
-   ``f`` and corrected by the run's own defect, so a few runs per gait
-   suffice). The power factor is the ratio of the mean actuator powers.
+   they are nearly interchangeable with the map) matches the reference's
+   period-mean heading and forward velocity over the whole run and its mean
+   speed (bounded least squares on a compiled RK4 simulation of the reduced
+   closed loop). The power factor is the ratio of the mean actuator powers.
 2. *Smooth regression.* Each log-quantity is a polynomial of total degree 0, 1
    to 3 in the normalised gait parameters, one per pattern, its degree chosen by
    leave-one-out cross-validation (exact, from the hat matrix).
@@ -27,7 +26,6 @@ import dataclasses
 import math
 import sys
 import time
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -35,106 +33,15 @@ import numpy as np
 from ..gaits import PATTERNS
 from ..models import make_model
 from ..params import ControlOrientedParams, paper_params
-from .schedule import (BOUNDS, QUANTITIES, GaitPoint, LogPolynomial, Schedule, monomials,
+from .schedule import (QUANTITIES, GaitPoint, LogPolynomial, Schedule, monomials,
                        normalise)
-from .schedule_design import (Reference, RunSpec, heading_error, heading_filter,
-                              heldout_design, period_mean, reference_run, run_gait,
-                              training_design)
+from .schedule_design import (Reference, RunSpec, heading_error, heldout_design,
+                              period_mean, reference_run, run_gait, training_design)
+from .schedule_stage1 import GaitFit, fit_gait
 
 __all__ = ["GaitFit", "fit_gait", "fit_schedule", "constant_schedule", "evaluate", "validate",
            "calibrate_schedule", "RunSpec", "Reference", "training_design", "heldout_design",
            "reference_run", "heading_error", "axis_sweep"]
-
-
-@dataclass(frozen=True)
-class GaitFit:
-    """The per-gait values of stage 1 and how well they match.
-
-    Attributes:
-        spec: the gait.
-        values: ``{quantity: value}`` (every quantity of :data:`QUANTITIES`).
-        speed_error: relative mean-speed error at these values.
-        heading_error: heading error [rad].
-        runs: control-oriented runs used.
-    """
-
-    spec: RunSpec
-    values: dict
-    speed_error: float
-    heading_error: float
-    runs: int
-
-
-def _params(base: ControlOrientedParams, a: float, b: float) -> ControlOrientedParams:
-    return base.replace(lambda_1=a * (1 + base.lambda_3), lambda_2=b * (1 + base.lambda_3))
-
-
-def fit_gait(ref: Reference, base: ControlOrientedParams | None = None, *, model=None,
-             start: dict | None = None, max_runs: int = 8, speed_tol: float = 2e-4) -> GaitFit:
-    """Stage 1 for one gait: k, ``lambda_1/(1+lambda_3)``, ``lambda_2/(1+lambda_3)``
-    and the power factor that make the control-oriented model (coefficients
-    ``base`` otherwise) match ``ref``'s mean speed and period-mean heading.
-
-    Args:
-        ref: the reference run.
-        base: the held coefficients (default the paper's).
-        model: the control-oriented model (built once by the caller).
-        start: start values ``{"amplitude_map", "lambda_1_ratio", "turning_gain"}``.
-        max_runs: most control-oriented runs.
-        speed_tol: relative speed tolerance.
-    """
-    from scipy.optimize import minimize_scalar
-
-    base = base or ControlOrientedParams.paper(ref.joints.shape[1] + 1)
-    model = model or make_model("control-oriented", base)
-    start = start or {}
-    k = start.get("amplitude_map", BOUNDS["amplitude_map"][0] * 30)
-    a = start.get("lambda_1_ratio", base.lambda_1 / (1 + base.lambda_3))
-    b = a * start.get("turning_gain", base.lambda_2 / base.lambda_1)
-    spec, T = ref.spec, ref.spec.period
-    n = ref.joints.shape[1] + 1
-    tc, ref_mm = period_mean(ref.t, ref.heading, T)
-    mask = np.ones(tc.size, dtype=bool)       # the whole run, as heading_error
-    lo_k, hi_k = BOUNDS["amplitude_map"]
-    lo_a, hi_a = BOUNDS["lambda_1_ratio"]
-    lo_b, hi_b = BOUNDS["lambda_2_ratio"]
-    hist = []
-    for it in range(max_runs):
-        co = run_gait(model, spec, _params(base, a, b), k)
-        s = co.mean_speed
-        err_s = s / ref.mean_speed - 1
-        err_h = heading_error(co.t, co.heading, ref.heading, T)
-        hist.append((math.log(k), math.log(s)))
-        # heading: theta(a', b') ~ theta_run + b' g_a' - b g_a (defect-corrected filter)
-        f = co.forward_velocity * co.joints.sum(axis=1) / (n - 1)
-        g0 = heading_filter(co.t, f, a)
-        base_mm = period_mean(co.t, co.heading - b * g0, T)[1]
-
-        def fit_b(la):
-            g = period_mean(co.t, heading_filter(co.t, f, math.exp(la)), T)[1]
-            r0, gm = (ref_mm - base_mm)[mask], g[mask]
-            bb = float(np.clip(gm @ r0 / max(gm @ gm, 1e-300), lo_b, hi_b))
-            return bb, float(np.mean((base_mm[mask] + bb * gm - ref_mm[mask]) ** 2))
-
-        opt = minimize_scalar(lambda la: fit_b(la)[1], bounds=(math.log(lo_a), math.log(hi_a)),
-                              method="bounded", options={"xatol": 1e-4})
-        a_new = math.exp(opt.x)
-        b_new = fit_b(opt.x)[0]
-        done = abs(err_s) < speed_tol and abs(a_new / a - 1) < 1e-3 and abs(b_new / b - 1) < 1e-3
-        if done:
-            break
-        # speed: secant in (log k, log s), first step with slope 2 (eq. (40g) is quadratic)
-        slope = 2.0
-        if len(hist) >= 2 and abs(hist[-1][0] - hist[-2][0]) > 1e-9:
-            slope = (hist[-1][1] - hist[-2][1]) / (hist[-1][0] - hist[-2][0])
-            slope = min(max(slope, 0.5), 4.0)
-        k = float(np.clip(k * math.exp((math.log(ref.mean_speed) - math.log(s)) / slope),
-                          lo_k, hi_k))
-        a, b = a_new, b_new
-    values = {"amplitude_map": k, "c_t": base.c_t, "c_n_excess": base.c_n - base.c_t,
-              "mu_n": base.mu_n, "lambda_1_ratio": a, "turning_gain": b / a,
-              "power_factor": ref.mean_power / co.mean_power}
-    return GaitFit(spec, values, err_s, err_h, it + 1)
 
 
 def _loo(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
@@ -307,12 +214,16 @@ def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec
         raise ValueError("a synthetic reference needs reference_schedule")
     if make_ref is complex_ref:
         cx_model = make_model("complex", paper_params("complex", n_links))
-    fits = []
+    refs_train = []
     for i, spec in enumerate(train):
-        ref = make_ref(spec)
-        gf = fit_gait(ref, base, model=co_model)
-        fits.append(gf)
-        say(f"train {i + 1}/{len(train)} {_describe(gf)} [{time.perf_counter() - t_start:.0f} s]")
+        refs_train.append(make_ref(spec))
+        say(f"training reference {i + 1}/{len(train)} {spec.name} "
+            f"[{time.perf_counter() - t_start:.0f} s]")
+    fits = []
+    for i, ref in enumerate(refs_train):
+        fits.append(fit_gait(ref, base, model=co_model))
+        say(f"train {i + 1}/{len(refs_train)} {_describe(fits[-1])} "
+            f"[{time.perf_counter() - t_start:.0f} s]")
     schedule, cv = fit_schedule(fits, base)
     const = constant_schedule(fits, base)
     paper = Schedule.constant(base)
@@ -335,7 +246,8 @@ def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec
 
 def _describe(gf: GaitFit) -> str:
     v = gf.values
-    return (f"{gf.spec.name} ({gf.runs} runs): k = {v['amplitude_map']:.4f} m/rad, "
+    return (f"{gf.spec.name} ({gf.runs} runs): k = {v['amplitude_map']:.4f} m/rad, c_t = "
+            f"{v['c_t']:.4g}, c_n - c_t = {v['c_n_excess']:.4g}, mu_n = {v['mu_n']:.4g}, "
             f"lambda_1/(1+lambda_3) = {v['lambda_1_ratio']:.4g}, lambda_2/lambda_1 = "
             f"{v['turning_gain']:.4g}, power factor {v['power_factor']:.4f}; speed "
             f"{100 * gf.speed_error:+.3f} %, heading {math.degrees(gf.heading_error):.2f} deg")
