@@ -24,6 +24,10 @@ Every figure is a ratio of two timings taken in this run, on this machine:
 * ``jit``: the same Fig. 5 run with the integrator's DAE functions and the
   actuator-torque function compiled by CasADi's JIT (gcc -O1), compile time
   reported beside the gain.
+* ``hot_paths`` (``hotpaths.py``): the sweep (one worker), the Floquet
+  monodromy and ``snakeocp calibrate`` compiled against ``--no-compile``, each
+  side in fresh processes, with what a cold cache costs
+  (``*_compiled_over_no_compile``, ``calibrate_cold_cache_extra_s``).
 
 Human-readable output and the time breakdown go to stderr.
 """
@@ -473,6 +477,10 @@ def main(argv=None) -> int:
                     help="skip the compiled-model figures (equal accuracy, start-up)")
     ap.add_argument("--sweep-only", action="store_true",
                     help="only the 1000-gait sweep (to re-measure it on a quieter machine)")
+    ap.add_argument("--no-hot-paths", action="store_true",
+                    help="skip the compiled-against---no-compile hot paths (hotpaths.py)")
+    ap.add_argument("--no-calibrate", action="store_true",
+                    help="skip the calibration in the hot paths (minutes)")
     args = ap.parse_args(argv)
     repeats = 1 if args.quick else args.repeats
     result = {"machine": {"cpus": os.cpu_count(), "load_average": list(os.getloadavg())},
@@ -555,6 +563,16 @@ def main(argv=None) -> int:
     sw = bench_sweep(3 if args.quick else 10, (1, 2))
     result["sweep"] = sw
     result["sweep_sim_seconds_per_wall_second"] = sw["sim_seconds_per_wall_second"]
+    if not args.sweep_only and not args.no_hot_paths:
+        import hotpaths          # compiled against --no-compile, fresh processes
+        hp = hotpaths.run(quick=args.quick, calibrate=not args.no_calibrate)
+        result["hot_paths"] = hp
+        result["sweep_compiled_over_no_compile"] = hp["sweep"]["compiled_over_vm"]
+        for name, f in hp["floquet"].items():
+            result[f"{name}_floquet_compiled_over_no_compile"] = f["compiled_over_vm"]
+        if "calibrate" in hp:
+            result["calibrate_compiled_over_no_compile"] = hp["calibrate"]["compiled_over_vm"]
+            result["calibrate_cold_cache_extra_s"] = hp["calibrate"]["cold_cache_extra_s"]
     result["machine"]["load_average_end"] = list(os.getloadavg())
     sys.stdout.write(json.dumps(result) + "\n")
     return 0

@@ -2,6 +2,7 @@
 damaged entries rebuilt, a working fallback without a compiler."""
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -304,3 +305,38 @@ def test_compiled_monodromy_agrees_with_the_vm(cache, monkeypatch):
     assert np.max(np.abs(moduli[0] - moduli[1])) < 1e-9
     assert np.allclose(co.monodromy, vm.monodromy, rtol=1e-7, atol=1e-9)
     assert max(moduli[0]) > 0.1         # a nontrivial spectrum, not all zeros
+
+
+def test_four_processes_build_one_integrator_library_once(cache):
+    """The integrators' DAE libraries (which the period map's sensitivities use
+    too) are built once when four processes ask for the same one at once; the
+    other three load it and all integrate to the same state."""
+    script = textwrap.dedent("""
+        import json
+        import casadi as ca
+        from snakeocp import compiled
+        x, z, p = ca.SX.sym("x", 2), ca.SX.sym("z"), ca.SX.sym("p")
+        dae = {"x": x, "z": z, "p": p,
+               "ode": ca.vertcat(x[1], -p * ca.sin(x[0]) - 0.1 * z),
+               "alg": z - x[1] ** 3}
+        F = compiled.integrator("race", "idas", dae, 0.0, [0.5, 1.0],
+                                {"abstol": 1e-10, "reltol": 1e-10})
+        xf = F(x0=[1.0, 0.0], z0=0.0, p=2.0)["xf"]
+        print(json.dumps({"actions": [r.action for r in compiled.REPORTS],
+                          "xf": [float(v) for v in ca.DM(xf).full().ravel()]}))
+    """)
+    env = {**os.environ, "SNAKEOCP_COMPILE_EAGER": "1"}
+    procs = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env=env) for _ in range(4)]
+    results = []
+    for proc in procs:
+        out, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        results.append(json.loads(out))
+    assert sorted(a for r in results for a in r["actions"]) == [
+        "compiled", "loaded", "loaded", "loaded"]
+    assert all(r["xf"] == results[0]["xf"] for r in results)
+    assert abs(results[0]["xf"][0] - 1.0) > 1e-3          # it did integrate
+    rows = compiled.cache_info()["functions"]
+    assert len(rows) == 1 and rows[0]["valid"]
+    assert not list(cache.glob(".build-*"))
