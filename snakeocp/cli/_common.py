@@ -10,6 +10,7 @@ import warnings
 from typing import Any
 
 from .._json import to_jsonable
+from ._output import atomic_write, partial_path
 
 __all__ = ["emit_json", "info", "to_jsonable", "add_json_flag", "model_params",
            "pick_rad_or_deg", "Progress", "given", "declared_model", "joint_value", "set_progress",
@@ -154,6 +155,27 @@ def info(msg: str) -> None:
         msg: the message.
     """
     print(msg, file=sys.stderr, flush=True)
+
+
+def write_run_result(res, out: dict, path) -> None:
+    """Write a run's result to ``--out`` and warn when the run failed.
+
+    A failed run goes beside the asked name (:func:`partial_path`), never under it;
+    the file written is recorded in ``out`` as ``output_file`` or ``partial_file``.
+
+    Args:
+        res: the run's result, with ``success``, ``message`` and ``to_csv(path)``.
+        out: the JSON summary of the run, updated in place.
+        path: the asked output file, or None to write nothing.
+    """
+    if path:
+        target = path if res.success else partial_path(path)
+        with atomic_write(target) as tmp:
+            res.to_csv(tmp)
+        out["output_file" if res.success else "partial_file"] = str(target)
+        info(f"wrote {target}" + ("" if res.success else " (the run failed: partial result)"))
+    if not res.success:
+        warn(res.message)
 
 
 def add_json_flag(parser) -> None:

@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from ._common import (add_json_flag, check_validity, emit_json, given, info, model_params,
-                      record_resolved, warn)
-from ._output import Output, atomic_write, partial_path
+                      record_resolved, warn, write_run_result)
+from ._output import Output
 from ._schedule import load_schedule_arg
 
 #: the files this command writes (checked before the run, see snakeocp.cli._output)
@@ -170,14 +170,7 @@ def run(args) -> int:
         out["schedule"] = scheduled
     if args.stability:
         out["floquet_multipliers"] = _stability(args, setup, law, path, res, find_path_orbit)
-    if args.out:                     # a failed run goes beside the asked name, never under it
-        target = args.out if res.success else partial_path(args.out)
-        with atomic_write(target) as tmp:
-            res.to_csv(tmp)
-        out["output_file" if res.success else "partial_file"] = str(target)
-        info(f"wrote {target}" + ("" if res.success else " (the run failed: partial result)"))
-    if not res.success:
-        warn(res.message)
+    write_run_result(res, out, args.out)
     if args.json:
         emit_json(out)
     else:
