@@ -11,7 +11,9 @@ solve time and of its process CPU time (the first, cold solve left out and
 reported on its own), iterations and failures. The solver code is compiled and
 cached (snakeocp.compiled; the first run of a solver pays gcc, reported as
 ``build_time``). The 1-, 5- and 15-minute load averages before and after are
-reported: other processes share the machine, and wall time grows with them.
+reported: other processes share the machine, and wall time grows with them;
+so is the process's niceness (``nice -n -10 python benchmarks/mpc.py`` gives the
+controller the priority a real-time loop would have on a shared machine).
 
 ``fixed_step``: fatrop against IPOPT on one fixed step (the prediction from
 the RAM 2016 start, compiled code), and IPOPT restarted at fatrop's solution
@@ -111,6 +113,7 @@ def main() -> None:
     ap.add_argument("--no-fixed-step", action="store_true")
     args = ap.parse_args()
     out = {"load_average_before": list(os.getloadavg()), "cpu_count": os.cpu_count(),
+           "nice": os.nice(0),
            "t_final": args.t_final, "links": 10, "rate": 10.0, "stages": 30}
     for solver in args.solvers:
         out[solver] = _closed_loop(solver, args.t_final)

@@ -103,6 +103,16 @@ def _fixed_step(predictor, solver, stages=8, objective="path", **kw):
     return tr, PredictionSolver(tr, s).solve(w0, P), s
 
 
+def _start_plan(tr, predictor, s):
+    """The roll-out the fixed step starts from."""
+    lay = tr.layout
+    x0 = start_state(predictor, (0.0, 0.5), math.radians(-30.0))
+    P = np.zeros(lay["size"].stop)
+    P[lay["t0"]] = 0.0
+    P[lay["p"]] = _with_current(predictor)
+    return initial_plan(tr, predictor, s, x0, P, RAM2016_GAIT)
+
+
 def test_fatrop_agrees_with_ipopt_on_a_fixed_step(predictor):
     tr, ref, _ = _fixed_step(predictor, "ipopt")
     _, fat, _ = _fixed_step(predictor, "fatrop")
@@ -123,6 +133,39 @@ def test_bounds_hold_in_the_plan(predictor):
     a_max = 5.0 * predictor.joint.per_radian
     assert np.max(np.abs(A)) <= a_max * (1 + 1e-6)
     assert np.max(np.abs(A)) > 0.9 * a_max          # the tight limit is active
+
+
+def test_node_power_bound_holds_and_binds_in_the_plan(predictor):
+    """Every node k >= 1 of a converged plan keeps c |phi'_k|^2 <= power_peak *
+    budget; with power_peak = 0.4 the bound is active (negative control:
+    the roll-out the solve starts from breaks it)."""
+    tr, sol, s = _fixed_step(predictor, "ipopt", power_peak=0.4)
+    assert sol.status.ok, sol.message
+    lay = tr.layout
+    nq, nx = predictor.n_q, predictor.n_x
+    S = predictor.joint_selector
+    bound = s.power_peak * s.power_budget / s.power_scale
+    for w, breaks in ((sol.w, False), (_start_plan(tr, predictor, s), True)):
+        Z, _ = tr.split(w)
+        node = np.sum((Z[1:, nq:nx] @ S.T) ** 2, axis=1)
+        assert (np.max(node) > bound * (1 + 1e-3)) == breaks
+    Z, _ = tr.split(sol.w)
+    node = np.sum((Z[1:, nq:nx] @ S.T) ** 2, axis=1)
+    assert np.max(node) == pytest.approx(bound, rel=1e-4)         # active
+    assert lay["stage_power"].stop - lay["stage_power"].start == 1
+
+
+def test_power_defaults_follow_the_objective():
+    path, speed = MpcSettings(), MpcSettings(objective="speed")
+    assert path.power_peak == 1.5 and math.isinf(path.power_window)
+    assert speed.power_peak == 1.0 and speed.power_window == pytest.approx(speed.horizon)
+    assert path.to_dict()["power_window"] is None
+    kept = MpcSettings(objective="speed", power_peak=2.0, power_window=10.0)
+    assert (kept.power_peak, kept.power_window) == (2.0, 10.0)
+    with pytest.raises(ValueError, match="power_window"):
+        MpcSettings(power_window=0.0)
+    with pytest.raises(ValueError, match="power_peak"):
+        MpcSettings(power_peak=-1.0)
 
 
 def test_rti_reduces_the_cost_of_the_start_plan(predictor):
