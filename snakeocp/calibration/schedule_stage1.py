@@ -32,12 +32,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..closedloop import body_vector_field, joint_and_body_indices, joint_motion
+from ..closedloop import joint_and_body_indices, joint_motion
 from ..gaits import JointPD
 from ..models import make_model
 from ..params import ControlOrientedParams
 from .schedule import BOUNDS, ENVELOPE_FIXED
 from .schedule_design import Reference, RunSpec, heading_error, period_mean, run_gait
+from .shooting import rk4_step_function
 
 __all__ = ["GaitFit", "fit_gait", "RunModel", "residual_function", "FREE", "MAP_AND_TURNING",
            "HEADING_SCALE_DEG", "VELOCITY_SCALE", "MEAN_SPEED_SCALE"]
@@ -103,21 +104,7 @@ def _build_step(model, substeps: int) -> ca.Function:
     motion ``ju`` at the ``2 substeps + 1`` stage times (compiled where possible)."""
     from ..compiled import compile_function
 
-    f = body_vector_field(model)
-    ns, nj = f.size1_in(0), f.size1_in(1)
-    s, ju = ca.SX.sym("s", ns), ca.SX.sym("ju", nj * (2 * substeps + 1))
-    k, h, p = ca.SX.sym("k"), ca.SX.sym("h"), ca.SX.sym("p", model.n_p)
-    jt = [k * ju[i * nj:(i + 1) * nj] for i in range(2 * substeps + 1)]
-    dt, se = h / substeps, s
-    for m in range(substeps):
-        j0, j1, j2 = jt[2 * m], jt[2 * m + 1], jt[2 * m + 2]
-        k1 = f(se, j0, p)
-        k2 = f(se + dt / 2 * k1, j1, p)
-        k3 = f(se + dt / 2 * k2, j1, p)
-        k4 = f(se + dt * k3, j2, p)
-        se = se + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    step = ca.Function(f"schedule_stage1_rk4_{substeps}", [s, ju, k, h, p], [se],
-                       ["s", "ju", "k", "h", "p"], ["sf"])
+    step = rk4_step_function(model, substeps, name=f"schedule_stage1_rk4_{substeps}")
     return compile_function(step, with_jacobian=False)
 
 

@@ -62,10 +62,18 @@ def _step_function(model: Model, substeps: int) -> ca.Function:
     sample interval ``h``; ``ju`` holds the unit-amplitude joint motion at the
     ``2 substeps + 1`` stage times, scaled by the amplitude multiplier ``k``."""
     return model.cached(("calibration_step", substeps),
-                        lambda: _build_step_function(model, substeps))
+                        lambda: rk4_step_function(model, substeps))
 
 
-def _build_step_function(model: Model, substeps: int) -> ca.Function:
+def rk4_step_function(model: Model, substeps: int, name: str = "rk4_step") -> ca.Function:
+    """``step(s, ju, k, h, p) -> sf``: ``substeps`` classical RK4 steps of the reduced
+    closed loop's body states over one sample interval ``h`` (not cached, not compiled).
+
+    Args:
+        model: the control-oriented model.
+        substeps: RK4 steps per sample interval.
+        name: the Function's name.
+    """
     f = body_vector_field(model)
     ns = f.size1_in(0)
     nj = f.size1_in(1)
@@ -83,7 +91,7 @@ def _build_step_function(model: Model, substeps: int) -> ca.Function:
         k3 = f(se + dt / 2 * k2, j1, p)
         k4 = f(se + dt * k3, j2, p)
         se = se + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("rk4_step", [s, ju, k, h, p], [se], ["s", "ju", "k", "h", "p"], ["sf"])
+    return ca.Function(name, [s, ju, k, h, p], [se], ["s", "ju", "k", "h", "p"], ["sf"])
 
 
 def _output_function(model: Model) -> ca.Function:
