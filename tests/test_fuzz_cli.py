@@ -585,3 +585,76 @@ def _main(argv=None):
 if __name__ == "__main__":
     os.environ.setdefault("SNAKEOCP_NO_COMPILE", "1")
     sys.exit(_main())
+
+
+# ------------------------------------------------------------------ damaged files (item 22)
+_SWEEP_LINE = ["sweep", "--model", "control-oriented", "--grid", "omega_deg=60,90", "--set",
+               "N=3", "--periods", "1", "--average-periods", "1", "--workers", "1"]
+
+
+@pytest.fixture(scope="module")
+def good_store(tmp_path_factory):
+    import json
+    from snakeocp.cli import main
+    path = tmp_path_factory.mktemp("store") / "good.jsonl"
+    with contextlib.redirect_stderr(io.StringIO()):
+        assert main([*_SWEEP_LINE, "--out", str(path)]) == 0
+    lines = path.read_text().splitlines()
+    return json.loads(lines[0]), json.loads(lines[1]), lines
+
+
+def _damaged(kind, header, record, lines):
+    import json
+    if kind == "no-fingerprint":
+        return [json.dumps({k: v for k, v in header.items() if k != "fingerprint"}),
+                *lines[1:]]
+    if kind == "record-5":
+        return [lines[0], "5"]
+    if kind == "no-index":
+        return [lines[0], json.dumps({k: v for k, v in record.items() if k != "index"})]
+    index = {"index-99": 99, "index--1": -1, "index-1.7": 1.7, "index-true": True}[kind]
+    return [lines[0], json.dumps({**record, "index": index})]
+
+
+@pytest.mark.parametrize("kind", ["index-99", "index--1", "index-1.7", "index-true",
+                                  "no-index", "no-fingerprint", "record-5"])
+def test_a_damaged_sweep_store_is_refused_naming_the_file(kind, good_store, tmp_path):
+    from snakeocp.cli import main
+    path = tmp_path / "s.jsonl"
+    text = "\n".join(_damaged(kind, *good_store)) + "\n"
+    path.write_text(text)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main([*_SWEEP_LINE, "--out", str(path)])
+    assert rc == 2, err.getvalue()
+    assert str(path) in err.getvalue() and "damaged" in err.getvalue()
+    assert path.read_text() == text                       # left as it was
+
+
+@pytest.fixture(scope="module")
+def good_data(tmp_path_factory):
+    from snakeocp.calibration import gait_set, generate_data
+    good = tmp_path_factory.mktemp("data") / "good.nc"
+    generate_data(gait_set("small"), n_links=3, samples_per_period=4).to_netcdf(good)
+    return good
+
+
+@pytest.mark.parametrize("kind", ["text", "truncated", "no-heading"])
+def test_damaged_calibration_data_is_refused_naming_the_file(kind, good_data, tmp_path):
+    import xarray as xr
+
+    from snakeocp.cli import main
+    good = good_data
+    bad = tmp_path / "bad.nc"
+    if kind == "text":
+        bad.write_text("time,heading\n0,0\n")
+    elif kind == "truncated":
+        bad.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    else:
+        with xr.open_dataset(good, engine="scipy") as ds:
+            ds.load().drop_vars("heading").to_netcdf(bad, engine="scipy")
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main(["calibrate", "--data", str(bad), "--max-iter", "2", "--no-identifiability"])
+    assert rc == 2, err.getvalue()
+    assert str(bad) in err.getvalue() and "Traceback" not in err.getvalue()

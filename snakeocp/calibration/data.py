@@ -356,6 +356,11 @@ class CalibrationData:
             if key not in ds.attrs:
                 raise ValueError(f"{path}: not a snakeocp calibration data file "
                                  f"(attribute {key!r} missing)")
+        for key in ("gait_index", "time", "cm_position", "cm_velocity", "heading",
+                    "forward_velocity"):
+            if key not in ds.variables:
+                raise ValueError(f"{path}: not a snakeocp calibration data file "
+                                 f"(variable {key!r} missing)")
         specs = [GaitSpec.from_dict(d) for d in json.loads(ds.attrs["gaits"])]
         gid = np.asarray(ds["gait_index"].values)
         runs = []

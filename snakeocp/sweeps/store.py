@@ -96,6 +96,11 @@ def _parse(path, raw: bytes):
             except json.JSONDecodeError:
                 raise ValueError(f"{path}, line {k}: not a JSON record; the file is "
                                  "damaged") from None
+            index = rec.get("index") if isinstance(rec, dict) else None
+            if isinstance(index, bool) or not isinstance(index, int) \
+                    or not isinstance(rec.get("point"), dict):
+                raise ValueError(f"{path}, line {k}: not a sweep record (it needs an integer "
+                                 f"'index' and a 'point'); the file is damaged")
             yield k, _upgrade(rec)
 
     return header, records(), lines[-1]
@@ -181,13 +186,19 @@ class SweepStore:
         header, records, tail = _parse(self.path, raw)
         if not isinstance(header, dict) or "snakeocp_sweep" not in header:
             raise ValueError(f"{self.path} is not a snakeocp sweep file")
+        if not isinstance(header.get("fingerprint"), str):
+            raise ValueError(f"{self.path}: the header line has no fingerprint; the file is "
+                             "damaged")
         if header["fingerprint"] not in self.spec.fingerprints():
             raise ValueError(
                 f"{self.path} holds a different sweep (fingerprint {header['fingerprint']}, "
                 f"this one {self.spec.fingerprint()}); give another output file to start "
                 "a new sweep, or the same settings to resume this one")
         for k, rec in records:
-            i = int(rec["index"])
+            i = rec["index"]
+            if not 0 <= i < self.spec.n_points:
+                raise ValueError(f"{self.path}, line {k}: point index {i} outside the "
+                                 f"sweep's [0, {self.spec.n_points}); the file is damaged")
             expected = self.spec.point(i)
             if rec["point"] != expected:
                 raise ValueError(f"{self.path}, line {k}: point {i} holds {rec['point']} "
