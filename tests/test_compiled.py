@@ -2,6 +2,7 @@
 damaged entries rebuilt, a working fallback without a compiler."""
 
 import json
+from pathlib import Path
 import os
 import subprocess
 import sys
@@ -340,3 +341,36 @@ def test_four_processes_build_one_integrator_library_once(cache):
     rows = compiled.cache_info()["functions"]
     assert len(rows) == 1 and rows[0]["valid"]
     assert not list(cache.glob(".build-*"))
+
+
+def test_a_big_source_is_built_quick_and_optimised_in_the_background(cache, monkeypatch):
+    """Over the size limit, the first request gets an -O0 library at once and a
+    detached process builds the -O1 entry, which the next request loads; both
+    compute the same values. SNAKEOCP_COMPILE_BACKGROUND=0 builds -O1 at once."""
+    import time
+
+    from snakeocp.compiled import background
+
+    monkeypatch.setattr(background, "BIG_SOURCE", 100)         # every source is big
+    f = _function("f_big")
+    x, p = [0.3, -1.2, 0.7, 2.0], [0.5, -0.25]
+    g1 = compiled.compile_function(f)
+    assert compiled.REPORTS[-1].action == "compiled"
+    records = [json.loads(m.read_text()) for m in cache.glob("f_big-*.json")]
+    assert [r["flags"] for r in records] == [["-O0"]]
+    deadline = time.monotonic() + 120
+    while len(list(cache.glob("f_big-*.json"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    records = sorted(json.loads(m.read_text())["flags"] for m in cache.glob("f_big-*.json"))
+    assert records == [["-O0"], ["-O1"]]
+    g2 = compiled.compile_function(f)
+    assert compiled.REPORTS[-1].action == "loaded"
+    assert "-O1" in json.loads(Path(compiled.REPORTS[-1].path).with_suffix(".json")
+                               .read_text())["flags"]
+    assert np.array_equal(np.array(g1(x, p)), np.array(g2(x, p)))
+    assert np.allclose(np.array(g2(x, p)), np.array(f(x, p)), rtol=1e-12, atol=0)
+    assert not list(cache.glob(".*.c")) and not list(cache.glob(".build-*"))
+    monkeypatch.setenv("SNAKEOCP_COMPILE_BACKGROUND", "0")
+    compiled.compile_function(_function("f_big_now"))
+    assert [json.loads(m.read_text())["flags"] for m in cache.glob("f_big_now-*.json")] == [
+        ["-O1"]]

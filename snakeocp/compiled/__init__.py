@@ -99,7 +99,7 @@ def clear_cache(folder: str | os.PathLike | None = None) -> int:
     n = 0
     if folder.is_dir():
         for path in folder.iterdir():
-            if (path.suffix in (".so", ".json", ".lock", ".graph", ".casadi", ".seen")
+            if (path.suffix in (".so", ".json", ".lock", ".graph", ".casadi", ".seen", ".c")
                     and path.is_file()):
                 path.unlink()
                 n += 1

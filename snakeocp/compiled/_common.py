@@ -187,6 +187,8 @@ def cached_library(name: str, identity: str, source, extra: dict, folder, *,
                    build: bool = True):
     """``(path, "loaded" | "compiled")`` of the cache entry ``name-KEY.so`` (built
     from ``source()`` when missing or damaged), or ``(None, "vm")`` after a notice.
+    A source over :data:`snakeocp.compiled.background.BIG_SOURCE` bytes is built
+    at -O0 first and the asked flags in the background (that module says why).
 
     Args:
         name: the entry's name (file name prefix).
@@ -202,25 +204,45 @@ def cached_library(name: str, identity: str, source, extra: dict, folder, *,
     if cc is None:
         fallback_notice("no C compiler found (set SNAKEOCP_CC)", name, t0)
         return None, "vm"
+    from .background import (BIG_SOURCE, QUICK_FLAGS, background_enabled,
+                             start_background_build, try_lock)
     flags = compiler_flags()
-    info = {"function": name, "casadi": ca.__version__, "compiler": compiler_id(cc),
-            "flags": list(flags), "machine": platform.machine(), "platform": sys.platform,
-            **extra}
-    key = hashlib.sha256((json.dumps(info, sort_keys=True) + "\n" + identity).encode()
-                         ).hexdigest()[:32]
     folder = Path(folder) if folder is not None else cache_dir()
-    stem = f"{name}-{key}"
-    lib, meta = folder / f"{stem}.so", folder / f"{stem}.json"
+
+    def entry(fl):
+        info = {"function": name, "casadi": ca.__version__, "compiler": compiler_id(cc),
+                "flags": list(fl), "machine": platform.machine(), "platform": sys.platform,
+                **extra}
+        key = hashlib.sha256((json.dumps(info, sort_keys=True) + "\n" + identity).encode()
+                             ).hexdigest()[:32]
+        return info, key, folder / f"{name}-{key}.so", folder / f"{name}-{key}.json"
+
+    info, key, lib, meta = entry(flags)
+    stem = lib.stem
+    # a large source is built at -O0 first, the asked flags in the background
+    quick = entry(QUICK_FLAGS) if background_enabled() and flags != QUICK_FLAGS else None
     action = "loaded"
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        if not entry_ok(lib, meta, key):
-            if not build:
-                return None, "missing"
-            with locked(folder / f"{stem}.lock"):
-                if not entry_ok(lib, meta, key):      # another process may have built it
-                    build_library(source(), cc, flags, folder, lib, meta, key, info)
-                    action = "compiled"
+        if entry_ok(lib, meta, key):
+            return lib, action
+        if quick is not None and entry_ok(quick[2], quick[3], quick[1]):
+            with try_lock(folder / f"{stem}.lock") as free:
+                if free and not entry_ok(lib, meta, key):     # no build under way
+                    start_background_build(source(), cc, flags, folder, lib, meta, key, info)
+            return quick[2], action
+        if not build:
+            return None, "missing"
+        with locked(folder / f"{stem}.lock"):
+            if not entry_ok(lib, meta, key):      # another process may have built it
+                src = source()
+                action = "compiled"
+                if quick is not None and len(src) > BIG_SOURCE:
+                    build_library(src, cc, QUICK_FLAGS, folder, quick[2], quick[3], quick[1],
+                                  quick[0])
+                    start_background_build(src, cc, flags, folder, lib, meta, key, info)
+                    return quick[2], action
+                build_library(src, cc, flags, folder, lib, meta, key, info)
     except (OSError, RuntimeError) as err:
         fallback_notice(f"building {stem} failed: {err}", name, t0)
         return None, "vm"
