@@ -1,7 +1,6 @@
 import os
 
 import matplotlib
-import pytest
 
 matplotlib.use("Agg")
 
@@ -16,10 +15,21 @@ def pytest_addoption(parser):
                      help="also run tests marked slow")
 
 
+def _run_slow(config) -> bool:
+    return config.getoption("--runslow") or os.environ.get("SNAKEOCP_RUNSLOW") == "1"
+
+
+def pytest_report_header(config):
+    if not _run_slow(config):
+        return "tests marked slow are deselected: add --runslow to run them"
+
+
 def pytest_collection_modifyitems(config, items):
-    if config.getoption("--runslow") or os.environ.get("SNAKEOCP_RUNSLOW") == "1":
+    # Slow tests are deselected rather than skipped: the CLI fuzz table alone has
+    # some 2100 slow cases, whose skip marks filled the progress output with "s".
+    if _run_slow(config):
         return
-    skip = pytest.mark.skip(reason="slow: run with --runslow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+    slow = [item for item in items if "slow" in item.keywords]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if "slow" not in item.keywords]
