@@ -134,8 +134,11 @@ def test_simulate_kill_9_leaves_nothing_under_the_asked_name(tmp_path, started):
 
 
 # ---------------------------------------------------------------- optimise-gait
+#: about 27 IPOPT iterations of 0.25 s after the first line (the solve outlasts the
+#: signal's delivery; each iteration returns to Python well inside the watchdog's 1 s)
 OPTIMISE = ["optimise-gait", "--model", "complex", "--pattern", "free", "--objective", "speed",
-            "--links", "4", "--intervals", "40", "--no-resimulate", "--max-iter", "3000"]
+            "--links", "4", "--intervals", "120", "--no-resimulate", "--max-iter", "3000",
+            "--tol", "1e-14"]
 
 
 @pytest.mark.slow
@@ -162,7 +165,10 @@ def test_optimise_gait_kill_9_leaves_nothing_under_the_asked_name(tmp_path, star
 
 
 # ---------------------------------------------------------------- calibrate
+#: Gauss-Newton iterations of 0.1-0.2 s: IPOPT returns to Python (where the Ctrl-C
+#: handler runs) well inside the 1 s after which the watchdog exits without saving
 CALIBRATE = ["calibrate", "--gait-set", "small", "--links", "4", "--max-iter", "3000",
+             "--samples-per-period", "8", "--hessian", "gauss-newton",
              "--no-identifiability", "--data", "d.nc"]
 
 
