@@ -12,7 +12,8 @@ STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
 @pytest.mark.parametrize("script,png", [
     ("fig1_propulsive_force_maps.py", "fig1_propulsive_force_maps.png"),
-    ("fig3_link_displacement.py", "fig3_link_displacement.png"),
+    pytest.param("fig3_link_displacement.py", "fig3_link_displacement.png",
+                 marks=pytest.mark.slow),         # fig1 is the fast representative
 ])
 def test_study_writes_png(tmp_path, script, png):
     r = subprocess.run([sys.executable, str(STUDIES / script), "--out", str(tmp_path)],

@@ -72,12 +72,12 @@ def test_gif_written_with_the_expected_number_of_frames(short_runs, tmp_path):
     import matplotlib.pyplot as plt
 
     trajs = [short_runs["complex"], short_runs["control-oriented"]]
-    fig, anim = animate(trajs, fps=5, speedup=2.0, t_start=0.0, t_end=6.0, dpi=40)
-    assert len(anim.frame_times) == 16                    # 6 s / (2/5 s) + 1
+    fig, anim = animate(trajs, fps=5, speedup=2.0, t_start=0.0, t_end=2.0, dpi=40)
+    assert len(anim.frame_times) == 6                     # 2 s / (2/5 s) + 1
     path = save_animation(fig, anim, tmp_path / "run.gif", fps=5)
     plt.close(fig)
     with Image.open(path) as im:
-        assert im.n_frames == 16
+        assert im.n_frames == 6
         assert im.info["duration"] == pytest.approx(200, abs=1)     # ms per frame
 
 

@@ -92,6 +92,7 @@ def test_recovers_known_coefficients(recovered):
     assert res.cost < 1e-6 * res.start_cost
 
 
+@pytest.mark.slow          # 39 s loaded; test_recovers_known_coefficients is the fast fit
 def test_poor_start_reaches_the_same_optimum(synthetic, recovered):
     ref = recovered
     start = {k: 3 * getattr(PAPER, k) for k in FIVE}

@@ -69,6 +69,7 @@ def test_simulate_interrupt_saves_partial_netcdf_and_exits_130(tmp_path, capsys,
         assert ds.attrs["status"] == "interrupted" and ds.time.size == 6
 
 
+@pytest.mark.slow     # the fast set has the stricter control-oriented case in test_fuzz_signals
 def test_ctrl_c_stops_a_long_simulation_promptly_and_keeps_the_samples(tmp_path):
     """A real SIGINT to a 20000 s complex-model run: exit 130, a partial file."""
     out = tmp_path / "x.csv"
