@@ -1,6 +1,7 @@
 import os
 
 import matplotlib
+import pytest
 
 matplotlib.use("Agg")
 
@@ -33,3 +34,27 @@ def pytest_collection_modifyitems(config, items):
     if slow:
         config.hook.pytest_deselected(items=slow)
         items[:] = [item for item in items if "slow" not in item.keywords]
+
+
+class _Terminal:
+    """A stderr that says it is a terminal and keeps what was written (``text``)."""
+
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+@pytest.fixture
+def terminal():
+    """A stand-in for a terminal on stderr, keeping what is written to it. Put it in
+    place in the test itself (``monkeypatch.setattr(sys, "stderr", terminal)``):
+    pytest's output capture sets ``sys.stderr`` again between set-up and call."""
+    return _Terminal()

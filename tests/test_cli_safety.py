@@ -282,30 +282,13 @@ def test_no_progress_fragments_when_stderr_is_not_a_terminal_and_json_alone_on_s
     assert len(lines) == 1 and isinstance(json.loads(lines[0]), dict)
 
 
-class _Terminal:
-    """A stderr that says it is a terminal and keeps what was written."""
-
-    def __init__(self):
-        self.text = ""
-
-    def isatty(self):
-        return True
-
-    def write(self, s):
-        self.text += s
-
-    def flush(self):
-        pass
-
-
-def test_progress_bar_on_a_terminal_unless_no_progress(monkeypatch, capsys):
-    term = _Terminal()
-    monkeypatch.setattr(sys, "stderr", term)
+def test_progress_bar_on_a_terminal_unless_no_progress(monkeypatch, terminal):
+    monkeypatch.setattr(sys, "stderr", terminal)
     assert main([*QUICK]) == 0
-    assert "\r" in term.text and "100.0%" in term.text
-    term.text = ""
+    assert "\r" in terminal.text and "100.0%" in terminal.text
+    terminal.text = ""
     assert main([*QUICK, "--no-progress"]) == 0
-    assert "\r" not in term.text and "final position" in term.text
+    assert "\r" not in terminal.text and "final position" in terminal.text
 
 
 def test_every_command_has_no_progress_and_overwrite_where_it_writes():

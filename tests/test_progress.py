@@ -16,23 +16,7 @@ from snakeocp.progress import iteration_progress, report_iteration
 QUICK = ["simulate", "--model", "control-oriented", "--t-final", "0.5", "--dt", "0.1"]
 
 
-class _Terminal:
-    """A stderr that says it is a terminal and keeps what was written."""
-
-    def __init__(self):
-        self.text = ""
-
-    def isatty(self):
-        return True
-
-    def write(self, s):
-        self.text += s
-
-    def flush(self):
-        pass
-
-
-def test_the_bar_is_tqdm_on_a_terminal_only(monkeypatch):
+def test_the_bar_is_tqdm_on_a_terminal_only(monkeypatch, terminal):
     import tqdm
 
     made = []
@@ -43,11 +27,10 @@ def test_the_bar_is_tqdm_on_a_terminal_only(monkeypatch):
             super().__init__(*a, **kw)
 
     monkeypatch.setattr(tqdm, "tqdm", Recorder)
-    term = _Terminal()
-    monkeypatch.setattr(sys, "stderr", term)
+    monkeypatch.setattr(sys, "stderr", terminal)
     assert main(QUICK) == 0
-    assert len(made) == 1 and made[0]["file"] is term and made[0]["total"] == 0.5
-    assert "100.0%" in term.text and "elapsed" in term.text
+    assert len(made) == 1 and made[0]["file"] is terminal and made[0]["total"] == 0.5
+    assert "100.0%" in terminal.text and "elapsed" in terminal.text
     made.clear()
     assert main([*QUICK, "--no-progress"]) == 0
     assert made == []
