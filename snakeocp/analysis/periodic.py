@@ -121,7 +121,9 @@ def _period_functions(model: Model, kind: str, tol: float):
 
 def _build_period_functions(model: Model, kind: str, tol: float):
     """The period map on the compiled DAE (its forward sensitivities use the
-    compiled Jacobian); on CasADi's virtual machine where that cannot be built."""
+    compiled Jacobian); on CasADi's virtual machine where that cannot be built
+    (the complex model's sensitivities need the derivative of the Jacobian-vector
+    product, which the compiled DAE does not carry)."""
     try:
         F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000)
         return _period_functions_of(model, F)

@@ -220,9 +220,11 @@ def segment_integrator(model: Model, kind: str, solver: str, grid: tuple[float, 
         max_steps: most steps per output interval.
         differentiable: build it on CasADi's virtual machine, whose DAE has
             derivatives of every order. The compiled DAE of
-            :func:`snakeocp.compiled.integrator` carries its first derivatives
-            (enough for forward sensitivities, e.g. a monodromy matrix, see
-            :mod:`snakeocp.analysis.periodic`), not the derivatives of its Jacobian.
+            :func:`snakeocp.compiled.integrator` carries its first derivatives,
+            not the derivatives of its Jacobian: enough for the control-oriented
+            model's forward sensitivities (its monodromy matrix, see
+            :mod:`snakeocp.analysis.periodic`), while the complex model's ask for
+            the derivative of the Jacobian-vector product and fall back to this.
     """
     _check_kind(kind)
     if solver not in SOLVERS:
