@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .. import compiled
 from ..gaits import N_GAIT_PARAMS, Gait, JointPD, gait_parameter_vector
 from ..models.base import Model
 from ..closedloop import integrator_inputs, segment_integrator
@@ -120,20 +121,24 @@ def _period_functions(model: Model, kind: str, tol: float):
 
 
 def _build_period_functions(model: Model, kind: str, tol: float):
-    """The period map on the compiled DAE (its forward sensitivities use the
-    compiled Jacobian); on CasADi's virtual machine where that cannot be built
-    (the complex model's sensitivities need the derivative of the Jacobian-vector
-    product, which the compiled DAE does not carry)."""
-    try:
-        F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000)
-        return _period_functions_of(model, F)
-    except RuntimeError:            # a derivative the compiled DAE does not carry
-        F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000,
-                               differentiable=True)
-        return _period_functions_of(model, F)
+    """The period map on the compiled DAE where compilation is on, its monodromy
+    from adjoint (reverse) sensitivities: they need only the DAE's Jacobian, which
+    the compiled library carries, while forward sensitivities of the complex model
+    ask for the derivative of its Jacobian-vector product. On CasADi's virtual
+    machine (compilation off, a first request, a build that fails) the forward
+    sensitivities as before."""
+    if compiled.enabled():
+        try:
+            F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000)
+            if F.oracle().is_a("External"):                 # the compiled DAE
+                return _period_functions_of(model, F, adjoint=True)
+        except RuntimeError:        # a derivative the compiled DAE does not carry
+            pass
+    F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000, differentiable=True)
+    return _period_functions_of(model, F)
 
 
-def _period_functions_of(model: Model, F: ca.Function) -> dict:
+def _period_functions_of(model: Model, F: ca.Function, adjoint: bool = False) -> dict:
     ng = N_GAIT_PARAMS + model.n_links - 1
 
     n_r = model.n_reduced
@@ -146,8 +151,15 @@ def _period_functions_of(model: Model, F: ca.Function) -> dict:
     rT, psiT, posT = model.reduce(xf)
     yT = ca.vertcat(rT, psiT, posT)
     fmap = ca.Function("period_map", [y, Pm, z0], [yT], ["y", "P", "z0"], ["yT"])
-    fjac = ca.Function("period_map_jac", [y, Pm, z0], [yT, ca.jacobian(yT, y)],
-                       ["y", "P", "z0"], ["yT", "J"])
+    if adjoint:                     # reverse mode: one adjoint sweep per row of J
+        rev = ca.Function("period_map_rev", [y, Pm, z0], [yT], ["y", "P", "z0"], ["yT"],
+                          {"ad_weight": 1.0, "ad_weight_sp": 1.0})
+        jac = rev.factory("period_map_jac", ["y", "P", "z0"], ["yT", "jac:yT:y"])
+        fjac = ca.Function("period_map_jac", [y, Pm, z0], jac(y, Pm, z0),
+                           ["y", "P", "z0"], ["yT", "J"])
+    else:
+        fjac = ca.Function("period_map_jac", [y, Pm, z0], [yT, ca.jacobian(yT, y)],
+                           ["y", "P", "z0"], ["yT", "J"])
     return {"map": fmap, "jac": fjac}
 
 

@@ -221,10 +221,11 @@ def segment_integrator(model: Model, kind: str, solver: str, grid: tuple[float, 
         differentiable: build it on CasADi's virtual machine, whose DAE has
             derivatives of every order. The compiled DAE of
             :func:`snakeocp.compiled.integrator` carries its first derivatives,
-            not the derivatives of its Jacobian: enough for the control-oriented
-            model's forward sensitivities (its monodromy matrix, see
-            :mod:`snakeocp.analysis.periodic`), while the complex model's ask for
-            the derivative of the Jacobian-vector product and fall back to this.
+            not the derivatives of its Jacobian: enough for adjoint
+            sensitivities (the compiled monodromy matrix of
+            :mod:`snakeocp.analysis.periodic`), not for the complex model's
+            forward sensitivities, which ask for the derivative of the
+            Jacobian-vector product.
     """
     _check_kind(kind)
     if solver not in SOLVERS:
