@@ -143,3 +143,34 @@ def test_a_model_read_from_the_cache_defers_what_a_simulation_does_not_use(tmp_p
         assert not again._deferred
     finally:
         compiled.set_enabled(None)
+
+
+#: what no command needs to start (its parser, ``--help``)
+HEAVY = ("matplotlib", "xarray", "scipy", "dask", "control", "pandas", "netCDF4", "tqdm",
+         "importlib.metadata", "numpy.ma")
+
+
+def test_no_command_imports_plots_frames_or_scipy_to_start():
+    """What each command's parser needs (``snakeocp COMMAND --help``, all commands in
+    one process, in order): none of HEAVY for any command."""
+    import json
+    import subprocess
+    import sys
+
+    from snakeocp.cli import COMMANDS
+
+    code = ("import contextlib, io, json, sys\n"
+            "from snakeocp.cli import main\n"
+            "loaded = {}\n"
+            "for name in json.loads(sys.argv[1]):\n"
+            "    with contextlib.redirect_stdout(io.StringIO()):\n"
+            "        try:\n"
+            "            main([name, '--help'])\n"
+            "        except SystemExit:\n"
+            "            pass\n"
+            "    loaded[name] = sorted(sys.modules)\n"
+            "print(json.dumps(loaded))\n")
+    out = subprocess.run([sys.executable, "-c", code, json.dumps(COMMANDS)],
+                         capture_output=True, text=True, check=True).stdout
+    for name, modules in json.loads(out).items():
+        assert not set(modules) & set(HEAVY), (name, set(modules) & set(HEAVY))
