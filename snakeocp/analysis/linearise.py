@@ -224,23 +224,24 @@ def _reduction_function(model: Model) -> ca.Function:
     return model.cached(("reduction_jacobians",), build)
 
 
-def finite_difference_jacobian(fun, x0, step: float = 1e-6) -> np.ndarray:
+def finite_difference_jacobian(fun, x0, step: float = 1e-6, *,
+                               relative: bool = True) -> np.ndarray:
     """Central finite-difference Jacobian of ``fun`` (array -> array) at ``x0``.
 
-    Steps are relative, ``h_j = step * max(1, |x0_j|)``.
+    Steps are relative, ``h_j = step * max(1, |x0_j|)``, or ``h_j = step``.
 
     Args:
         fun: the function, array -> array.
         x0: the point.
-        step: the relative step.
+        step: the step (relative unless ``relative`` is False).
+        relative: scale the step with ``max(1, |x0_j|)``.
     """
     x0 = np.asarray(x0, dtype=float).ravel()
-    f0 = np.asarray(fun(x0), dtype=float).ravel()
-    J = np.empty((f0.size, x0.size))
+    columns = []
     for j in range(x0.size):
-        h = step * max(1.0, abs(x0[j]))
+        h = step * max(1.0, abs(x0[j])) if relative else step
         e = np.zeros_like(x0)
         e[j] = h
-        J[:, j] = (np.asarray(fun(x0 + e), dtype=float).ravel()
-                   - np.asarray(fun(x0 - e), dtype=float).ravel()) / (2 * h)
-    return J
+        columns.append((np.asarray(fun(x0 + e), dtype=float).ravel()
+                        - np.asarray(fun(x0 - e), dtype=float).ravel()) / (2 * h))
+    return np.column_stack(columns)

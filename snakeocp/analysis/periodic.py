@@ -36,6 +36,7 @@ from ..gaits import N_GAIT_PARAMS, Gait, JointPD, gait_parameter_vector
 from ..models.base import Model
 from ..closedloop import integrator_inputs, segment_integrator
 from .floquet import floquet_multipliers
+from .linearise import finite_difference_jacobian
 from ..simulate import simulate
 from ..status import RAISE_ON_FAILURE, SolveFailure, SolveInterrupted, Status, check_result
 from ._newton import NewtonShooting
@@ -202,14 +203,9 @@ def monodromy_finite_difference(model, gait, controller, y, params=None, *,
         tol: IDAS tolerance of each period map.
         step: the finite-difference step.
     """
-    y = np.asarray(y, dtype=float).ravel()
-    J = np.empty((y.size, y.size))
-    for j in range(y.size):
-        e = np.zeros_like(y)
-        e[j] = step
-        J[:, j] = (period_map(model, gait, controller, y + e, params, tol=tol)
-                   - period_map(model, gait, controller, y - e, params, tol=tol)) / (2 * step)
-    return J
+    return finite_difference_jacobian(
+        lambda z: period_map(model, gait, controller, z, params, tol=tol), y, step,
+        relative=False)
 
 
 # ---------------------------------------------------------------------------

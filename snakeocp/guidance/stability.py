@@ -146,15 +146,11 @@ def path_monodromy_finite_difference(model, gait, law, path, v, params=None, con
         tol: IDAS tolerance of each evaluation.
         step: the finite-difference step.
     """
-    v = np.asarray(v, dtype=float).ravel()
-    J = np.empty((v.size, v.size))
-    for j in range(v.size):
-        dv = np.zeros_like(v)
-        dv[j] = step
-        J[:, j] = (path_period_map(model, gait, law, path, v + dv, params, controller, tol=tol)
-                   - path_period_map(model, gait, law, path, v - dv, params, controller,
-                                     tol=tol)) / (2 * step)
-    return J
+    from ..analysis.linearise import finite_difference_jacobian   # python-control: not at start-up
+
+    return finite_difference_jacobian(
+        lambda z: path_period_map(model, gait, law, path, z, params, controller, tol=tol), v,
+        step, relative=False)
 
 
 @dataclass(frozen=True, eq=False)
