@@ -1,4 +1,9 @@
+import json
 import os
+import signal
+import subprocess
+import sys
+import time
 
 import matplotlib
 import pytest
@@ -58,3 +63,29 @@ def terminal():
     place in the test itself (``monkeypatch.setattr(sys, "stderr", terminal)``):
     pytest's output capture sets ``sys.stderr`` again between set-up and call."""
     return _Terminal()
+
+
+@pytest.fixture
+def interrupted_script():
+    """``run(script, after=SECONDS)``: run a Python script in a child process (on the
+    VM), wait for its ``ready`` line, send SIGINT ``after`` seconds later and read
+    its next line as JSON. Returns ``(process, that JSON, seconds from the SIGINT to
+    the line)``; the process is killed when the test ends."""
+    started = []
+
+    def run(script: str, *, after: float):
+        env = dict(os.environ, SNAKEOCP_NO_COMPILE="1")
+        proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env)
+        started.append(proc)
+        assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
+        time.sleep(after)
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        line = json.loads(proc.stdout.readline())
+        return proc, line, time.monotonic() - sent
+
+    yield run
+    for proc in started:
+        proc.kill()
+        proc.wait()

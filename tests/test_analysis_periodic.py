@@ -232,31 +232,13 @@ except SolveInterrupted as err:
 """
 
 
-def test_ctrl_c_stops_shooting_at_once_and_keeps_the_last_iterate():
+def test_ctrl_c_stops_shooting_at_once_and_keeps_the_last_iterate(interrupted_script):
     """SIGINT during Newton shooting ends it within two seconds with
     SolveInterrupted (a KeyboardInterrupt, even with raise_on_failure=False)
     holding the orbit of the last iterate, status INTERRUPTED, not an integrator
     failure."""
-    import json
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    env = dict(os.environ, SNAKEOCP_NO_COMPILE="1")
-    proc = subprocess.Popen([sys.executable, "-c", _INTERRUPTED_SHOOTING],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
-        time.sleep(1.5)
-        sent = time.monotonic()
-        proc.send_signal(signal.SIGINT)
-        out = json.loads(proc.stdout.readline())
-        stopped = time.monotonic() - sent
-        proc.wait(timeout=60)
-    finally:
-        proc.kill()
+    proc, out, stopped = interrupted_script(_INTERRUPTED_SHOOTING, after=1.5)
+    proc.wait(timeout=60)
     assert "finished" not in out
     assert stopped < 2.0, f"shooting took {stopped:.1f} s to stop after SIGINT"
     assert out["status"] == "interrupted" and out["keyboard"] and out["evaluations"] >= 1

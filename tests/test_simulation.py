@@ -195,33 +195,17 @@ sys.exit(130)
 """
 
 
-def test_ctrl_c_stops_simulate_at_once_and_keeps_the_partial_trajectory():
+def test_ctrl_c_stops_simulate_at_once_and_keeps_the_partial_trajectory(interrupted_script):
     """SIGINT during a long run (about 20 s uninterrupted) ends ``simulate``
     within two seconds with SimulationInterrupted (a KeyboardInterrupt, even with
     raise_on_failure=False) holding the samples reached, status INTERRUPTED: the
     interrupt is not taken for an integrator failure (before: IDA_RES_FAIL, then
     the segment redone interval by interval for over a minute)."""
     import json
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
 
-    env = dict(os.environ, SNAKEOCP_NO_COMPILE="1")
-    proc = subprocess.Popen([sys.executable, "-c", _INTERRUPTED_RUN], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
-        time.sleep(1.0)
-        sent = time.monotonic()
-        proc.send_signal(signal.SIGINT)
-        first = json.loads(proc.stdout.readline())
-        stopped = time.monotonic() - sent
-        second = json.loads(proc.stdout.readline())
-        assert proc.wait(timeout=120) == 130
-    finally:
-        proc.kill()
+    proc, first, stopped = interrupted_script(_INTERRUPTED_RUN, after=1.0)
+    second = json.loads(proc.stdout.readline())
+    assert proc.wait(timeout=120) == 130
     assert "finished" not in first, "the run ended before the interrupt"
     assert stopped < 2.0, f"simulate took {stopped:.1f} s to stop after SIGINT"
     assert first["status"] == "interrupted" and first["is_interrupted"] and first["keyboard"]
