@@ -187,6 +187,8 @@ def check_coefficients(free=(), fixed=None) -> None:
     for name in free:
         if name not in COEFFICIENTS:
             raise ValueError(f"unknown free coefficient {name!r}; allowed: {list(COEFFICIENTS)}")
+    if len(set(free)) != len(tuple(free)):
+        raise ValueError(f"free coefficients given twice: {list(free)}")
     _check_values(dict(fixed or {}), "fixed value")
 
 
