@@ -100,18 +100,18 @@ def _envs(cache: Path) -> tuple[dict, dict]:
 def bench_sweep(cache: Path, n_per_axis: int) -> dict:
     vm_env, co_env = _envs(cache)
     vm, _ = _child(SWEEP, vm_env, [n_per_axis])
-    # the first compiled process is the cold cache (it may run on the VM and
-    # compile for the next); the second is the one a user's later sweeps see
+    # a cold cache: the first compiled process runs on the VM (an integrator is
+    # compiled on its second request), the second compiles the DAE, the third
+    # loads it (what a user's later sweeps see)
     cold, _ = _child(SWEEP, co_env, [n_per_axis])
+    compiling, _ = _child(SWEEP, co_env, [n_per_axis])
     co, _ = _child(SWEEP, co_env, [n_per_axis])
-    if cold["rate"] < co["rate"] / 2:           # deferred: one more to be sure it loads
-        co, _ = _child(SWEEP, co_env, [n_per_axis])
     out = {"gaits": n_per_axis ** 3, "vm_sim_seconds_per_wall_second": vm["rate"],
            "compiled_sim_seconds_per_wall_second": co["rate"],
            "cold_cache_sim_seconds_per_wall_second": cold["rate"],
            "vm_wall_s": vm["wall_s"], "compiled_wall_s": co["wall_s"],
-           "cold_cache_wall_s": cold["wall_s"], "simulated_s": vm["simulated_s"],
-           "failed": [vm["failed"], co["failed"]]}
+           "cold_cache_wall_s": cold["wall_s"], "compiling_run_wall_s": compiling["wall_s"],
+           "simulated_s": vm["simulated_s"], "failed": [vm["failed"], co["failed"]]}
     out["compiled_over_vm"] = co["rate"] / vm["rate"]
     return out
 
@@ -172,8 +172,8 @@ def run(quick: bool = False, calibrate: bool = True) -> dict:
         say(f"sweep of {s['gaits']} gaits, one worker: VM "
             f"{s['vm_sim_seconds_per_wall_second']:.0f}, compiled "
             f"{s['compiled_sim_seconds_per_wall_second']:.0f} sim s per wall s "
-            f"({s['compiled_over_vm']:.2f}x); cold cache {s['cold_cache_wall_s']:.1f} s "
-            f"against {s['vm_wall_s']:.1f} s")
+            f"({s['compiled_over_vm']:.2f}x); cold cache {s['cold_cache_wall_s']:.1f} s, "
+            f"compiling run {s['compiling_run_wall_s']:.1f} s, against {s['vm_wall_s']:.1f} s")
         if calibrate:
             result["calibrate"] = bench_calibrate(cache, "small" if quick else "default")
             c = result["calibrate"]
