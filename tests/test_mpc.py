@@ -139,7 +139,7 @@ def test_node_power_bound_holds_and_binds_in_the_plan(predictor):
     """Every node k >= 1 of a converged plan keeps c |phi'_k|^2 <= power_peak *
     budget; with power_peak = 0.4 the bound is active (negative control:
     the roll-out the solve starts from breaks it)."""
-    tr, sol, s = _fixed_step(predictor, "ipopt", power_peak=0.4)
+    tr, sol, s = _fixed_step(predictor, "ipopt", power_peak=0.4, power_nodes=8)
     assert sol.status.ok, sol.message
     lay = tr.layout
     nq, nx = predictor.n_q, predictor.n_x
@@ -157,8 +157,9 @@ def test_node_power_bound_holds_and_binds_in_the_plan(predictor):
 
 def test_power_defaults_follow_the_objective():
     path, speed = MpcSettings(), MpcSettings(objective="speed")
-    assert path.power_peak == 1.5 and math.isinf(path.power_window)
+    assert path.power_peak == 1.5 and math.isinf(path.power_window) and path.power_nodes == 1
     assert speed.power_peak == 1.0 and speed.power_window == pytest.approx(speed.horizon)
+    assert speed.power_nodes == speed.stages
     assert path.to_dict()["power_window"] is None
     kept = MpcSettings(objective="speed", power_peak=2.0, power_window=10.0)
     assert (kept.power_peak, kept.power_window) == (2.0, 10.0)
@@ -166,6 +167,8 @@ def test_power_defaults_follow_the_objective():
         MpcSettings(power_window=0.0)
     with pytest.raises(ValueError, match="power_peak"):
         MpcSettings(power_peak=-1.0)
+    with pytest.raises(ValueError, match="power_nodes"):
+        MpcSettings(power_nodes=0)
 
 
 def test_rti_reduces_the_cost_of_the_start_plan(predictor):

@@ -180,6 +180,11 @@ class MpcSettings:
             plan did the same (docs/mpc.md). None: 1.5 for the path objective (room
             to turn), 1.0 for the speed objective (whose plan otherwise runs at the
             node bound and leaves the saving to a future that never comes).
+        power_nodes: how many nodes ``k = 1, 2, ...`` of the plan carry the
+            ``power_peak`` bound. None: the first node only for the path objective
+            (the stage that is applied; its budget over the run keeps the mean, and
+            29 more bounds cost the RTI 3 ms of its 6 per step), every node for the
+            speed objective (with the first alone it spent 0.208 W against 0.195).
         power_window: the budget holds for the mean power over the last
             ``power_window`` seconds and the horizon together [s]; ``math.inf``: over
             the whole run from its start (the run's mean power keeps the budget, the
@@ -211,6 +216,7 @@ class MpcSettings:
     periodic_terminal: bool = True
     adaptive_power_map: bool = True
     power_peak: float | None = None
+    power_nodes: int | None = None
     power_window: float | None = None
     integral_gain: float = 0.02
     integral_limit: float = 0.5
@@ -242,6 +248,12 @@ class MpcSettings:
         if self.power_window is None:
             object.__setattr__(self, "power_window", self.horizon if speed else math.inf)
         _positive("power_peak", self.power_peak, "")
+        if self.power_nodes is None:
+            object.__setattr__(self, "power_nodes", self.stages if speed else 1)
+        n = self.power_nodes
+        if isinstance(n, bool) or int(n) != n or n < 1:
+            raise ValueError(f"power_nodes must be an integer >= 1, "
+                             f"got {self.power_nodes!r}")
         if not (self.power_window > 0):
             raise ValueError(f"power_window must be > 0 s, got {self.power_window!r}")
         if self.power_budget is not None:
@@ -269,7 +281,7 @@ class MpcSettings:
                 "power_scale": self.power_scale,
                 "periodic_terminal": self.periodic_terminal,
                 "adaptive_power_map": self.adaptive_power_map,
-                "power_peak": self.power_peak,
+                "power_peak": self.power_peak, "power_nodes": self.power_nodes,
                 # None: the whole run (JSON has no infinity)
                 "power_window": (self.power_window if math.isfinite(self.power_window)
                                  else None),

@@ -33,7 +33,7 @@ from .. import compiled
 from ..nlp import ipopt_status
 from ..status import Status
 from .problem import MpcSettings
-from .transcription import Transcription
+from .transcription import Transcription, bounded_nodes
 
 __all__ = ["PredictionSolver", "StepSolution"]
 
@@ -77,13 +77,14 @@ def _solver_options(settings: MpcSettings, tr: Transcription) -> tuple[str, dict
                                      "print_level": 0, "mu_init": 1e-1},
                           "print_time": False, "error_on_fail": False}
     K, nz, na = tr.n_stages, tr.n_z, tr.n_a
-    n_term = tr.lbg.size - K * nz - nz - (K - 1)      # K - 1 node power bounds
+    m = min(bounded_nodes(settings), K - 1)          # node power bounds, stages 1 .. K-1
+    n_term = tr.lbg.size - K * nz - nz - m
     qp_opts = {"error_on_fail": False}
     if settings.qp_solver == "qrqp":
         qp_opts.update(print_iter=False, print_header=False)
     else:       # hpipm: the stages of the transcription, as fatrop reads them
         qp_opts.update(N=K, nx=[nz] * (K + 1), nu=[na] * K + [0],
-                       ng=[nz] + [1] * (K - 1) + [n_term],
+                       ng=[nz] + [1] * m + [0] * (K - 1 - m) + [n_term],
                        hpipm={"iter_max": 30, "warm_start": 1, "mode": "speed"})
     return "sqpmethod", {"max_iter": 1, "qpsol": settings.qp_solver,
                          "qpsol_options": qp_opts,

@@ -76,6 +76,16 @@ def power_parameters(settings: MpcSettings, power_scale: float,
             settings.power_peak * settings.power_budget / power_scale)
 
 
+def bounded_nodes(settings: MpcSettings) -> int:
+    """How many nodes ``k = 1, 2, ...`` carry the power bound (``power_nodes``, at
+    most the horizon's ``K``).
+
+    Args:
+        settings: the controller.
+    """
+    return min(int(settings.power_nodes), settings.stages)
+
+
 def stage_dynamics(model: Model, dt: float, substeps: int) -> ca.Function:
     """``F(z, a, p) -> z_next``: one stage of ``substeps`` RK4 steps of the
     augmented prediction (state and energy).
@@ -224,7 +234,7 @@ def transcribe(model: Model, settings: MpcSettings) -> Transcription:
     """
     return model.cached(("mpc_transcription", settings.objective, settings.stages,
                          settings.dt, settings.substeps, settings.limits,
-                         settings.periodic_terminal),
+                         settings.periodic_terminal, bounded_nodes(settings)),
                         lambda: _transcribe(model, settings))
 
 
@@ -257,6 +267,7 @@ def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
     t0 = P[lay["t0"]]
     w_term = P[lay["weights"]][5]
     S_joint = ca.DM(model.joint_selector)
+    n_bound = bounded_nodes(settings)
 
     Zs = [ca.MX.sym(f"z{k}", nz) for k in range(K + 1)]
     As = [ca.MX.sym(f"a{k}", na) for k in range(K)]
@@ -269,7 +280,7 @@ def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
         if k == 0:
             g.append(Zs[0] - ca.vertcat(P[lay["x_init"]], 0))
             eq += [True] * nz
-        else:       # no front-loading: the power at every node (the first is measured)
+        elif k <= n_bound:   # no front-loading: the power at the nodes (the first is measured)
             g.append(ca.sumsqr(S_joint @ Zs[k][model.n_q:nx]) - P[lay["stage_power"]])
             eq.append(False)
         cost += L(Zs[k][:nx], As[k], t0 + k * dt, P) * dt
@@ -277,10 +288,11 @@ def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
     lbg = [0.0 if e else -np.inf for e in eq]
     ubg = [0.0] * len(eq)
     zK = Zs[K]
-    g.append(ca.sumsqr(S_joint @ zK[model.n_q:nx]) - P[lay["stage_power"]])
-    eq.append(False)
-    lbg.append(-np.inf)
-    ubg.append(0.0)
+    if n_bound >= K:
+        g.append(ca.sumsqr(S_joint @ zK[model.n_q:nx]) - P[lay["stage_power"]])
+        eq.append(False)
+        lbg.append(-np.inf)
+        ubg.append(0.0)
     # the power budget over the horizon, through the power map
     g.append(zK[nx] - P[lay["energy_budget"]])
     eq.append(False)
