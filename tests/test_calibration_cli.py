@@ -91,3 +91,38 @@ def test_calibrate_bad_input(datafile, tmp_path, capsys):
     bad_path = bad.to_netcdf(tmp_path / "bad.nc")
     assert main(["calibrate", "--data", str(bad_path), "--json"]) == 2
     assert "NaN" in capsys.readouterr().err
+
+
+class _StopAfterFirstRun:
+    """A progress display that is 'interrupted' (Ctrl-C) once the first run is done."""
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def __call__(self, i, n):
+        if i == 1:
+            raise KeyboardInterrupt
+
+
+def test_ctrl_c_while_generating_keeps_the_finished_runs(tmp_path, capsys, monkeypatch):
+    """Ctrl-C during the complex-model runs: the finished ones go to DATA.partial.nc
+    (the first run, equal to the same run made on its own), nothing under the asked
+    names, the JSON says so, exit 130."""
+    import snakeocp.cli.calibrate as cli_calibrate
+    from snakeocp.calibration import gait_set
+
+    monkeypatch.setattr(cli_calibrate, "Progress", _StopAfterFirstRun)
+    rc = main(["calibrate", "--gait-set", "small", "--links", "4", "--samples-per-period", "8",
+               "--data", str(tmp_path / "d.nc"), "--out", str(tmp_path / "c.toml"), "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 130, err
+    report = json.loads(out)
+    assert report["status"] == "interrupted"
+    assert report["partial_data_file"] == str(tmp_path / "d.partial.nc")
+    assert "after 1 of" in report["message"] and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.partial.nc"]
+    kept = CalibrationData.from_netcdf(tmp_path / "d.partial.nc")
+    first = generate_data(gait_set("small")[:1], n_links=4, samples_per_period=8)
+    assert len(kept.runs) == 1 and kept.runs[0].spec == first.runs[0].spec
+    np.testing.assert_array_equal(kept.runs[0].heading, first.runs[0].heading)
+    np.testing.assert_array_equal(kept.runs[0].cm_position, first.runs[0].cm_position)

@@ -28,6 +28,7 @@ from ..gaits import Gait, JointPD, OffsetSchedule, PATTERNS
 from ..models import make_model
 from ..params import canonical_model_name, paper_params
 from ..simulate import simulate
+from ..status import SolveInterrupted
 from .parameterisation import PAPER_AMPLITUDE_MAP, joint_amplitude
 from .._repr import compact_repr
 
@@ -400,6 +401,10 @@ def generate_data(specs, *, n_links: int = 10, samples_per_period: int = 16,
             :data:`PAPER_AMPLITUDE_MAP`).
         rtol, atol: integrator tolerances.
         progress: called as ``progress(i, n, name)`` after each gait.
+
+    Raises:
+        SolveInterrupted: Ctrl-C after at least one finished run; its ``result`` is a
+            :class:`CalibrationData` of the finished runs (a KeyboardInterrupt).
     """
     specs = list(specs)
     if not specs:
@@ -418,17 +423,24 @@ def generate_data(specs, *, n_links: int = 10, samples_per_period: int = 16,
         raise ValueError(f"amplitude_map applies only to source models whose joints are "
                          f"not angles (the {key} model's are)")
     k = model.joint.per_radian if amplitude_map is None else amplitude_map
-    runs = []
-    for i, spec in enumerate(specs):
-        gait = spec.gait(joint_amplitude(spec.amplitude, spec.pattern, k))
-        tr = simulate(model, gait, spec.controller, timepts=spec.timepts(samples_per_period),
-                      params=params, rtol=rtol, atol=atol)
-        runs.append(GaitRun(spec, tr.t, tr.cm_position, tr.cm_velocity, tr.heading,
-                            tr.forward_velocity))
-        if progress is not None:
-            progress(i + 1, len(specs), spec.name)
     settings = {"params": dict(zip(model.param_names, model.params_vector(params).tolist())),
                 "rtol": rtol, "atol": atol}
     if not model.joint.is_angle:
         settings["amplitude_map"] = k
+    runs: list[GaitRun] = []
+    try:
+        for i, spec in enumerate(specs):
+            gait = spec.gait(joint_amplitude(spec.amplitude, spec.pattern, k))
+            tr = simulate(model, gait, spec.controller, timepts=spec.timepts(samples_per_period),
+                          params=params, rtol=rtol, atol=atol)
+            runs.append(GaitRun(spec, tr.t, tr.cm_position, tr.cm_velocity, tr.heading,
+                                tr.forward_velocity))
+            if progress is not None:
+                progress(i + 1, len(specs), spec.name)
+    except KeyboardInterrupt as exc:
+        if not runs:
+            raise
+        partial = CalibrationData(tuple(runs), key, n_links, int(samples_per_period), settings)
+        raise SolveInterrupted(f"interrupted by the user after {len(runs)} of {len(specs)} "
+                              f"reference runs", partial) from exc
     return CalibrationData(tuple(runs), key, n_links, int(samples_per_period), settings)

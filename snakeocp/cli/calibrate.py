@@ -212,10 +212,23 @@ def _data(args):
         data = CalibrationData.from_netcdf(args.data)
         info(f"read {len(data.runs)} runs from {args.data}")
         return data
+    from ..status import SolveInterrupted
+
     prog = Progress("simulate complex model", enabled=True)
-    data = generate_data(gait_set(args.gait_set), n_links=args.links,
-                         samples_per_period=args.samples_per_period,
-                         progress=lambda i, n, name: prog(i, n))
+    try:
+        data = generate_data(gait_set(args.gait_set), n_links=args.links,
+                             samples_per_period=args.samples_per_period,
+                             progress=lambda i, n, name: prog(i, n))
+    except SolveInterrupted as stop:     # Ctrl-C: the finished runs beside --data
+        path = partial_path(args.data) if args.data and stop.result is not None else None
+        if path is not None:
+            with atomic_write(path) as tmp:
+                stop.result.to_netcdf(tmp)
+        message = f"{stop}; " + (f"they are kept in {path}" if path else "none kept (no --data)")
+        if args.json:
+            emit_json({"status": "interrupted", "message": message,
+                       "partial_data_file": str(path) if path else None})
+        raise SolveInterrupted(message, stop.result) from None
     if args.data:
         with atomic_write(args.data) as tmp:
             data.to_netcdf(tmp)
