@@ -15,6 +15,12 @@ matplotlib.use("Agg")
 # compilation on, in a temporary cache folder, for the models it checks.
 os.environ.setdefault("SNAKEOCP_NO_COMPILE", "1")
 
+# A shell without job control starts background commands with SIGINT ignored, and
+# an ignored signal stays ignored across exec: the Ctrl-C tests' child processes
+# would never see their SIGINT. A handler (unlike SIG_IGN) is reset by exec.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 def pytest_addoption(parser):
     parser.addoption("--runslow", action="store_true", default=False,
