@@ -12,9 +12,8 @@ with IPOPT through ``casadi.nlpsol``. What they share lives here:
   module constant (the calibration's :data:`snakeocp.calibration.fit.FIT_OPTIONS`:
   adaptive barrier, ``tol = 1e-10``; the gait OCP's monotone barrier with a small
   ``mu_init`` and MUMPS with METIS ordering);
-* :class:`IterateRecorder`: an iteration callback that remembers the best
-  feasible iterate, the least-violation iterate and the last one (and passes
-  each to :func:`snakeocp.progress.iteration_progress`'s reporter);
+* :class:`IterateRecorder`: an iteration callback that remembers the best feasible,
+  the least-violation and the last iterate (each to :mod:`snakeocp.progress`);
 * the kept-iterate rule (:class:`Kept`): on success the solution; otherwise the
   lowest objective among the iterates that meet the constraints to
   ``NlpOptions.feasible_tol``, else the one with the smallest violation, else
@@ -24,9 +23,6 @@ with IPOPT through ``casadi.nlpsol``. What they share lives here:
 
 How a problem calls it (the gait OCP, for example)::
 
-    GAIT_OPTIONS = NlpOptions(max_iter=500, tol=1e-8, constr_viol_tol=1e-8,
-                              acceptable_tol=1e-6, mu_init=1e-3,
-                              linear_solver="mumps", mumps_pivot_order=5)
     with blas_threads(options.blas_threads):
         out = solve_nlp({"x": nlp.w, "f": J, "g": nlp.g}, w0, options=GAIT_OPTIONS,
                         lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg,
@@ -51,7 +47,7 @@ import casadi as ca
 import numpy as np
 
 from .params import check_integer
-from .progress import report_iteration
+from .progress import offer_partial, report_iteration
 from .status import Status
 
 __all__ = ["IPOPT_WORDS", "IterateRecorder", "Kept", "NlpOptions", "NlpOutcome",
@@ -127,15 +123,13 @@ class NlpOptions:
         out["mu_strategy"] = self.mu_strategy
         if self.mumps_pivot_order is not None:
             out["mumps_pivot_order"] = int(self.mumps_pivot_order)
-        out["print_level"] = int(self.print_level)
-        out["sb"] = "yes"
+        out.update(print_level=int(self.print_level), sb="yes")
         out.update({k.removeprefix("ipopt."): v for k, v in self.extra.items()})
         return out
 
     def to_casadi(self) -> dict:
         """Options of ``casadi.nlpsol`` (IPOPT's under ``"ipopt"``)."""
-        return {"ipopt": self.ipopt(), "print_time": bool(self.print_time),
-                "error_on_fail": False}
+        return {"ipopt": self.ipopt(), "print_time": bool(self.print_time), "error_on_fail": False}
 
 
 # --------------------------------------------------------------------------- status
@@ -230,8 +224,7 @@ class IterateRecorder(ca.Callback):
         self.nx, self.ng, self.feas_tol = int(nx), int(ng), float(feas_tol)
         self.lbg = np.zeros(ng) if lbg is None else _vector(lbg, ng)
         self.ubg = np.zeros(ng) if ubg is None else _vector(ubg, ng)
-        self.lbx = None if lbx is None else _vector(lbx, nx)
-        self.ubx = None if ubx is None else _vector(ubx, nx)
+        self.lbx, self.ubx = (None if v is None else _vector(v, nx) for v in (lbx, ubx))
         self.best = self.least_violation = self.last = None
         self.count = 0
         self.construct(name, {})
@@ -396,7 +389,7 @@ def _kept_iterate(success: bool, x, f, recorder: IterateRecorder, x0):
 
 def solve_nlp(problem: dict, x0, *, options: NlpOptions | None = None, lbx=-np.inf,
               ubx=np.inf, lbg=0.0, ubg=0.0, casadi_options: dict | None = None,
-              name: str = "nlp") -> NlpOutcome:
+              name: str = "nlp", partial=None) -> NlpOutcome:
     """Solve ``problem`` with IPOPT from ``x0`` and keep the most useful iterate.
 
     Args:
@@ -409,6 +402,7 @@ def solve_nlp(problem: dict, x0, *, options: NlpOptions | None = None, lbx=-np.i
             (``hess_lag``, ``jac_g_x``, ``expand``, ...); an
             ``iteration_callback`` here is an error (the driver sets its own).
         name: the solver's name.
+        partial: the problem's result of an outcome, offered with the iterate kept so far.
     Returns:
         an :class:`NlpOutcome`; a failed solve is never raised, its status and
         kept iterate say what happened.
@@ -423,6 +417,9 @@ def solve_nlp(problem: dict, x0, *, options: NlpOptions | None = None, lbx=-np.i
     recorder = IterateRecorder(nx, ng, options.feasible_tol, lbg, ubg, lbx, ubx,
                                name=f"{name}_iterates")
     opts = {**options.to_casadi(), **casadi_options, "iteration_callback": recorder}
+    if partial is not None:      # for a hard stop on Ctrl-C (snakeocp.cli._interrupt)
+        stop = {"return_status": "User_Requested_Stop"}
+        offer_partial(lambda: partial(_outcome(recorder, x0, options, stop)))
     c0 = time.process_time()
     solver = ca.nlpsol(name, "ipopt", problem, opts)
     cpu = {"build_solver": time.process_time() - c0}
@@ -434,16 +431,20 @@ def solve_nlp(problem: dict, x0, *, options: NlpOptions | None = None, lbx=-np.i
         x, f, error = None, math.nan, str(err).strip().splitlines()[-1]
     cpu["solve"] = time.process_time() - c0
     wall = time.perf_counter() - w0
-    stats = solver.stats()
+    return _outcome(recorder, x0, options, dict(solver.stats()), x, f, error, cpu, wall)
+
+
+def _outcome(recorder, x0, options, stats, x=None, f=math.nan, error=None, cpu=None, wall=math.nan):
+    """The :class:`NlpOutcome` of a solve with these IPOPT ``stats``, ``x``, ``f``, ``error``."""
     return_status = str(stats.get("return_status", "unknown"))
     status = ipopt_status(return_status) if error is None else Status.SOLVER_FAILED
     iterations = int(stats.get("iter_count", max(recorder.count - 1, 0)))
     kept, x, f = _kept_iterate(status.ok, x, f, recorder, x0)
-    words = describe_ipopt(return_status)
-    message = f"{words} (IPOPT status {return_status} after {iterations} iterations)"
+    message = (f"{describe_ipopt(return_status)} (IPOPT status {return_status} after "
+               f"{iterations} iterations)")
     if error is not None:
         message += f"; the solve raised: {error}"
     if not status.ok:
         message += f"; kept {kept.describe(options.feasible_tol)}"
     return NlpOutcome(x, f, status, return_status, iterations, kept, message, error,
-                      dict(stats), cpu, wall, options)
+                      stats, cpu or {}, wall, options)

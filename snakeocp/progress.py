@@ -10,6 +10,10 @@ such a block nothing is reported and nothing is printed::
 
     with iteration_progress(lambda k, f, v: print(k, f, v, file=sys.stderr)):
         sol = solve_gait(problem)
+
+:func:`partial_results` likewise collects, for a hard stop on Ctrl-C
+(:mod:`snakeocp.cli._interrupt`), a way to build the result of the iterate a
+running solve has kept so far: a solve calls :func:`offer_partial` with it.
 """
 
 from __future__ import annotations
@@ -18,10 +22,12 @@ import contextlib
 import contextvars
 from typing import Callable
 
-__all__ = ["iteration_progress", "report_iteration"]
+__all__ = ["iteration_progress", "offer_partial", "partial_results", "report_iteration"]
 
 _REPORT: contextvars.ContextVar = contextvars.ContextVar("snakeocp_iteration_report",
                                                          default=None)
+_PARTIAL: contextvars.ContextVar = contextvars.ContextVar("snakeocp_partial_result",
+                                                          default=None)
 
 
 @contextlib.contextmanager
@@ -50,3 +56,30 @@ def report_iteration(iteration: int, objective: float, violation: float) -> None
     report = _REPORT.get()
     if report is not None:
         report(int(iteration), float(objective), float(violation))
+
+
+@contextlib.contextmanager
+def partial_results(sink: Callable[[Callable[[], object]], None] | None):
+    """Pass every partial-result builder a solve inside the block offers to ``sink``.
+
+    Args:
+        sink: called as ``sink(make)`` when a solve starts, ``make()`` building the
+            result of the iterate that solve has kept so far (from any thread: the
+            iterates are replaced whole, never changed in place); None collects nothing.
+    """
+    token = _PARTIAL.set(sink)
+    try:
+        yield
+    finally:
+        _PARTIAL.reset(token)
+
+
+def offer_partial(make: Callable[[], object]) -> None:
+    """Pass ``make`` to the sink of :func:`partial_results`, if any.
+
+    Args:
+        make: builds the result of the iterate kept so far (no arguments).
+    """
+    sink = _PARTIAL.get()
+    if sink is not None:
+        sink(make)

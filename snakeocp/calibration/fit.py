@@ -271,8 +271,9 @@ def _gauss_newton_hessian(b: dict, xvar) -> ca.Function:
 
 
 def _solve(problem: CalibrationProblem, z0, w0, bound_factor: float, hessian: str,
-           options: NlpOptions):
-    """IPOPT on the shooting NLP from ``(z0, w0)``: ``(outcome, cost Function)``."""
+           options: NlpOptions, partial=None):
+    """IPOPT on the shooting NLP from ``(z0, w0)``: ``(outcome, cost Function)``;
+    ``partial(outcome, cost Function)`` builds the result of the iterate kept so far."""
     b = problem.build()
     nz, nw = z0.size, w0.size
     xvar = ca.vertcat(b["z"], b["w"])
@@ -282,10 +283,12 @@ def _solve(problem: CalibrationProblem, z0, w0, bound_factor: float, hessian: st
     bound = math.log(bound_factor)
     lbx = np.concatenate([np.full(nz, -bound), np.full(nw, -np.inf)])
     ubx = np.concatenate([np.full(nz, bound), np.full(nw, np.inf)])
+    cost_fn = ca.Function("c", [xvar], [b["cost"]])
     outcome = solve_nlp({"x": xvar, "f": 0.5 * b["cost"], "g": b["g"]},
                         np.concatenate([z0, w0]), options=options, lbx=lbx, ubx=ubx,
-                        lbg=0.0, ubg=0.0, casadi_options=extra, name="calibration")
-    return outcome, ca.Function("c", [xvar], [b["cost"]])
+                        lbg=0.0, ubg=0.0, casadi_options=extra, name="calibration",
+                        partial=partial and (lambda out: partial(out, cost_fn)))
+    return outcome, cost_fn
 
 
 def _result(problem: CalibrationProblem, outcome: NlpOutcome, cost_fn, start_cost: float,
@@ -362,8 +365,6 @@ def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
     if not np.all(np.isfinite(w0)) or np.max(np.abs(w0), initial=0.0) > 1e6:
         raise ValueError("the control-oriented model diverges at the start coefficients; "
                          "start closer to a physical value")
-    outcome, cost_fn = _solve(problem, z0, w0, bound_factor, hessian, options)
-    start_cost = float(cost_fn(np.concatenate([z0, w0])))
     settings = {"free": list(layout.names),
                 "fixed": {n: layout.values[n] for n in COEFFICIENTS if n not in layout.free},
                 "amplitude_map_mode": amplitude_map, "gaits": [r.spec.name for r in runs],
@@ -372,8 +373,14 @@ def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
                 "bound_factor": float(bound_factor),
                 "samples_per_period": data.samples_per_period,
                 "max_iter": int(options.max_iter), "tol": options.tol,
-                "n_variables": int(outcome.x.size),
+                "n_variables": int(z0.size + w0.size),
                 "n_constraints": int(problem.build()["g"].shape[0])}
+
+    def partial(out, cost_fn):          # a hard stop's result (start cost not computed)
+        return _result(problem, out, cost_fn, math.nan, settings, time.perf_counter() - wall0)
+
+    outcome, cost_fn = _solve(problem, z0, w0, bound_factor, hessian, options, partial)
+    start_cost = float(cost_fn(np.concatenate([z0, w0])))
     result = _result(problem, outcome, cost_fn, start_cost, settings,
                      time.perf_counter() - wall0)
     return check_result(result, raise_on_failure)

@@ -12,6 +12,15 @@ under an asked name. Once the handler has run, the command is stopping normally
 (saving its partial result) and the watchdog leaves it alone. The watchdog is a
 Python thread, so it acts while the long call has released the GIL, as CasADi's
 solvers and function builders do (a pure-Python loop checks signals itself).
+
+Before that exit the watchdog runs the callbacks registered with
+:func:`on_hard_stop` (each in its own thread, given :data:`SAVE_BUDGET` seconds,
+an exception reported in one line): :func:`save_on_hard_stop` makes one that
+writes the result of the iterate a running IPOPT solve has kept so far (offered
+through :func:`snakeocp.progress.offer_partial`), so that ``calibrate`` and
+``optimise-gait`` keep their best iterate even then. The iterate is read while
+the main thread may be inside IPOPT: the recorder replaces its ``(f, x)`` tuples
+whole (one attribute store under the GIL) and never changes an array it kept.
 """
 
 from __future__ import annotations
@@ -22,7 +31,78 @@ import signal
 import sys
 import threading
 
-__all__ = ["hard_stop_on_sigint"]
+from ..progress import partial_results
+
+__all__ = ["SAVE_BUDGET", "hard_stop_on_sigint", "on_hard_stop", "save_on_hard_stop"]
+
+SAVE_BUDGET = 2.0         # seconds a hard stop gives each registered callback
+_HARD_STOP: list = []     # the callbacks of the open on_hard_stop blocks, innermost last
+_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def on_hard_stop(callback):
+    """Inside the block, a hard stop (:func:`hard_stop_on_sigint`) calls ``callback()``
+    before it exits (from the watchdog's thread, the main thread still busy).
+
+    Args:
+        callback: no arguments; what it returns is ignored.
+    """
+    with _LOCK:
+        _HARD_STOP.append(callback)
+    try:
+        yield
+    finally:
+        with _LOCK:
+            _HARD_STOP.remove(callback)
+
+
+@contextlib.contextmanager
+def save_on_hard_stop(write):
+    """Inside the block, a hard stop calls ``write(result)`` with the result of the
+    iterate the latest IPOPT solve has kept so far (nothing when no solve started).
+
+    Args:
+        write: writes a partial result (the problem's own type, built by its solve).
+    """
+    latest = []
+
+    def save():
+        if latest:
+            write(latest[-1]())
+
+    with partial_results(latest.append), on_hard_stop(save):
+        yield
+
+
+def _run_hard_stop_callbacks(label: str, budget: float) -> None:
+    """Run the registered callbacks, innermost first, each for at most ``budget`` s."""
+    with _LOCK:
+        callbacks = list(reversed(_HARD_STOP))
+    for callback in callbacks:
+        errors: list = []
+
+        def call(callback=callback, errors=errors):
+            try:
+                callback()
+            except BaseException as err:   # reported, never raised from the watchdog
+                errors.append(err)
+
+        worker = threading.Thread(target=call, name="snakeocp-hard-stop-save", daemon=True)
+        worker.start()
+        worker.join(budget)
+        if worker.is_alive():
+            _say(f"snakeocp {label}: saving the partial result took over {budget:g} s; "
+                 f"not saved")
+        elif errors:
+            err = errors[0]
+            _say(f"snakeocp {label}: could not save the partial result: "
+                 f"{type(err).__name__}: {' '.join(str(err).split())}")
+
+
+def _say(line: str) -> None:
+    sys.stderr.write(line + "\n")
+    sys.stderr.flush()
 
 
 @contextlib.contextmanager
@@ -56,10 +136,9 @@ def hard_stop_on_sigint(label: str, grace: float = 1.0):
             if not data:
                 return
             if signal.SIGINT in data and not handled.wait(grace) and not done.is_set():
-                sys.stderr.write(f"snakeocp {label}: interrupted inside a computation that "
-                                 f"cannot stop sooner; exiting now (files already written "
-                                 f"are kept)\n")
-                sys.stderr.flush()
+                _say(f"snakeocp {label}: interrupted inside a computation that cannot stop "
+                     f"sooner; exiting now (files already written are kept)")
+                _run_hard_stop_callbacks(label, SAVE_BUDGET)
                 os._exit(130)
 
     try:

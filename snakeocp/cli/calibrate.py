@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ._common import (IterationLog, Progress, add_json_flag, declared_model, emit_json, info,
                       record_resolved, warn, warn_all)
+from ._interrupt import save_on_hard_stop
 from ._output import Output, atomic_write, partial_path
 
 
@@ -125,7 +126,7 @@ def run(args) -> int:
     info(f"fitting {', '.join(free) or 'no coefficients'} "
          f"(amplitude map: {args.amplitude_map}) to {len(data.train)} training gaits")
     with watch_interrupts() as interrupt, iteration_progress(IterationLog("calibrate")), \
-            _data_kept_on_interrupt(args):
+            _data_kept_on_interrupt(args), save_on_hard_stop(lambda res: _hard_stop(args, res)):
         result = fit(data, free=free, start=start, fixed=dict(args.fix) or None,
                      amplitude_map=args.amplitude_map, amplitude_map_start=kstart,
                      amplitude_power=args.amplitude_power,
@@ -182,18 +183,32 @@ def _data_kept_on_interrupt(args):
         raise
 
 
+def _write_interrupted(args, result, how: str = "interrupted by the user") -> Path:
+    """The kept iterate of an interrupted fit in ``NAME.partial.toml`` (status inside)."""
+    from ..coefficients import save_coefficient_file
+
+    path = partial_path(args.out)
+    with atomic_write(path) as tmp:
+        save_coefficient_file(tmp, "control-oriented", result.coefficient_table(),
+                              status="interrupted", message=f"{how}; {result.message}")
+    return path
+
+
+def _hard_stop(args, result) -> None:
+    """Ctrl-C that IPOPT did not let stop in time: the iterate kept so far, if ``--out``."""
+    if args.out:
+        path = _write_interrupted(args, result, "interrupted by the user (saved by the "
+                                                "hard stop, inside an IPOPT iteration)")
+        info(f"calibrate: kept the best iterate in {path}")
+
+
 def _interrupted(args, result) -> int:
     """Ctrl-C during the fit: the best iterate IPOPT visited beside the asked name
     (``NAME.partial.toml``, its status inside), the data file kept; exit 130."""
-    from ..coefficients import save_coefficient_file
-
     kept = [f"the data in {args.data}"] if args.data else []
     coeffs = result.coefficient_table()
     if args.out:
-        path = partial_path(args.out)
-        with atomic_write(path) as tmp:
-            save_coefficient_file(tmp, "control-oriented", coeffs, status="interrupted",
-                                  message=f"interrupted by the user; {result.message}")
+        path = _write_interrupted(args, result)
         kept.append(f"the best iterate in {path}")
     info(f"calibrate: interrupted; kept {' and '.join(kept) or 'nothing (no --out, --data)'}")
     if args.json:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ._common import (IterationLog, add_json_flag, check_validity, emit_json, given, info,
                       joint_value, model_params, record_resolved, warn_all)
+from ._interrupt import save_on_hard_stop
 from ._output import Output, atomic_write, check_outputs, partial_path
 
 
@@ -229,6 +230,14 @@ def _interrupted(sol, summary, out, as_json) -> int:
     return 130
 
 
+def _hard_stop(sol, out) -> None:
+    """Ctrl-C that IPOPT did not let stop in time: the iterate kept so far beside ``out``."""
+    if out:
+        _write_partial(sol, {"status": "interrupted", "message": "interrupted by the user "
+                             f"(saved by the hard stop, inside an IPOPT iteration); "
+                             f"{sol.message}"}, out)
+
+
 def _problem(args):
     """``(model, GaitProblem, limits)`` of the command line; with a gait schedule
     (``--params``) the problem carries it and the amplitude bound is the complex
@@ -313,6 +322,7 @@ def run(args) -> int:
     from ..progress import iteration_progress
     from ..status import watch_interrupts
 
+    default = _FREE_DEFAULT if args.pattern == "free" else None
     if args.pattern == "free" and args.out is None:     # the default file, checked too
         check_outputs(args, {"out": OUTPUTS["out"]}, values={"out": _FREE_DEFAULT})
     model, problem, limits = _problem(args)
@@ -322,7 +332,8 @@ def run(args) -> int:
          f"{args.objective}, {transcription.intervals} intervals of degree "
          f"{transcription.degree} ({transcription.scheme})")
     info(_describe_limits(limits))
-    with watch_interrupts() as interrupt, iteration_progress(IterationLog("optimise-gait")):
+    with watch_interrupts() as interrupt, iteration_progress(IterationLog("optimise-gait")), \
+            save_on_hard_stop(lambda sol: _hard_stop(sol, args.out or default)):
         sol = solve_gait(problem, transcription, options,
                          resimulate_solution=not args.no_resimulate, raise_on_failure=False)
     summary = sol.to_dict()
@@ -331,7 +342,7 @@ def run(args) -> int:
     if sampled is not None:        # the optimum's own joint motion (bound-hitting, bang-bang)
         check_validity(model, motion=sampled.joint_coordinates, params=sol.params_vector,
                        what="the optimised gait", scheduled=sol.schedule is not None)
-    out = args.out or (_FREE_DEFAULT if args.pattern == "free" else None)
+    out = args.out or default
     if interrupt.fired:
         return _interrupted(sol, summary, out, args.json)
     if out and not sol.success:         # a failed solve goes beside the asked name

@@ -78,11 +78,11 @@ def _scaled_objective(nlp: TranscribedNLP, problem: GaitProblem, options: Solver
 
 
 def _run_ipopt(nlp: TranscribedNLP, J, options: SolverOptions, w0: np.ndarray,
-               cpu: dict) -> NlpOutcome:
+               cpu: dict, refine: int = 0) -> NlpOutcome:
     """Solve the NLP with the package's driver (:func:`snakeocp.nlp.solve_nlp`) from
     ``w0``, with the structured derivatives unless ``options`` asks for CasADi's;
     the outcome holds the kept iterate (solution, else best feasible, else least
-    violation)."""
+    violation); the solution of the iterate kept so far is offered for a hard stop."""
     c0 = time.process_time()
     casadi_options = options.casadi_options()
     if options.derivatives == "structured":
@@ -91,7 +91,8 @@ def _run_ipopt(nlp: TranscribedNLP, J, options: SolverOptions, w0: np.ndarray,
     with blas_threads(options.blas_threads):
         out = solve_nlp({"x": nlp.w, "f": J, "g": nlp.g}, w0, options=options.nlp_options(),
                         lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg,
-                        casadi_options=casadi_options, name="gait_ocp")
+                        casadi_options=casadi_options, name="gait_ocp",
+                        partial=lambda out: _solution(nlp, out, refine, dict(cpu)))
     cpu["build_solver"] = derivatives_cpu + out.cpu_time["build_solver"]
     cpu["solve"] = out.cpu_time["solve"]
     return out
@@ -164,7 +165,7 @@ def _solve_once(problem: GaitProblem, tr: DirectCollocation, options: SolverOpti
     w0 = initial_decision(nlp, problem, initial_gait, warm_start)
     cpu["warm_start_and_build"] = time.process_time() - c0
     J = _scaled_objective(nlp, problem, options, w0)
-    return _solution(nlp, _run_ipopt(nlp, J, options, w0, cpu), refine, cpu)
+    return _solution(nlp, _run_ipopt(nlp, J, options, w0, cpu, refine), refine, cpu)
 
 
 def _with_closest_feasible(sol: GaitSolution, best: GaitSolution) -> GaitSolution:
