@@ -4,9 +4,10 @@ long C call and cannot run the Python-level handler, the watchdog of
 the iterate the running IPOPT solve had kept (``NAME.partial.*``, status
 "interrupted" inside).
 
-The stuck call is forced deterministically: IPOPT's iteration callback sends
-SIGINT to the watchdog's thread only (the main thread blocks it) and then sleeps
-in C, so no Python code of the main thread runs until the process exits.
+The stuck call is forced deterministically: IPOPT's iteration callback blocks
+SIGINT in the main thread and sleeps in C; 0.3 s later a timer thread sends SIGINT
+to the watchdog's thread only, so no Python code of the main thread runs until the
+process exits.
 """
 
 from __future__ import annotations
@@ -34,7 +35,9 @@ def stuck(self, arg):
     if self.count == 3:
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         watch = next(t for t in threading.enumerate() if t.name == "snakeocp-sigint-watch")
-        signal.pthread_kill(watch.ident, signal.SIGINT)
+        # sent from another thread once this one sleeps in C: sent from here, the
+        # main thread would run the Python-level handler at its next bytecode
+        threading.Timer(0.3, signal.pthread_kill, (watch.ident, signal.SIGINT)).start()
         time.sleep(60)
     return out
 
