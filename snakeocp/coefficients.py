@@ -34,31 +34,33 @@ _EXTRA_KEYS = {"amplitude_map", "amplitude_map_lateral", "amplitude_map_eel",
                "amplitude_exponent", "amplitude_exponent_lateral", "amplitude_exponent_eel"}
 
 
-def load_coefficient_file(path) -> dict:
+def load_coefficient_file(path, *, kind: str = "coefficient file") -> dict:
     """The table a coefficient file holds (TOML or JSON, by suffix).
 
     Args:
         path: the file.
+        kind: what the file is, for the messages (a gait schedule file is read
+            through here too).
     """
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"coefficient file {path} does not exist")
+        raise FileNotFoundError(f"{kind} {path} does not exist")
     if path.is_dir():
-        raise ValueError(f"coefficient file {path} is a folder, not a file")
+        raise ValueError(f"{kind} {path} is a folder, not a file")
     suffix = path.suffix.lower()
     if suffix not in (".json", ".toml"):
-        raise ValueError(f"coefficient file must end in .toml or .json, got {path.name}")
+        raise ValueError(f"{kind} must end in .toml or .json, got {path.name}")
     try:
         text = path.read_bytes().decode("utf-8")
         data = json.loads(text) if suffix == ".json" else tomllib.loads(text)
     except UnicodeDecodeError:
-        raise ValueError(f"coefficient file {path} is not UTF-8 text (a binary or "
+        raise ValueError(f"{kind} {path} is not UTF-8 text (a binary or "
                          f"UTF-16 file?)") from None
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
-        raise ValueError(f"coefficient file {path} is not valid "
+        raise ValueError(f"{kind} {path} is not valid "
                          f"{'JSON' if suffix == '.json' else 'TOML'}: {err}") from None
     except OSError as err:
-        raise ValueError(f"coefficient file {path} cannot be read: {err.strerror}") from None
+        raise ValueError(f"{kind} {path} cannot be read: {err.strerror}") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a table of coefficients")
     return data

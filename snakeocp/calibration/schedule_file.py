@@ -21,11 +21,10 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
-from pathlib import Path
 
 import numpy as np
 
+from ..coefficients import load_coefficient_file
 from ..gaits import PATTERNS
 
 __all__ = ["FILE_MODEL", "FILE_KIND", "is_schedule_file", "read_table", "schedule_from_dict",
@@ -98,20 +97,14 @@ def schedule_from_dict(d: dict, source: str, *, quantities, fixed_keys, gait_par
 
 
 def read_table(path) -> dict:
-    """The tables of a TOML or JSON file (by suffix).
+    """The tables of a TOML or JSON file (by suffix), read as a coefficient file is
+    (:func:`snakeocp.coefficients.load_coefficient_file`: a folder, binary text or
+    a syntax error is a ValueError naming the file).
 
     Args:
         path: the file.
     """
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"schedule file {path} does not exist")
-    text = path.read_text()
-    if path.suffix.lower() == ".json":
-        return json.loads(text)
-    if path.suffix.lower() == ".toml":
-        return tomllib.loads(text)
-    raise ValueError(f"a schedule file must end in .toml or .json, got {path.name}")
+    return load_coefficient_file(path, kind="schedule file")
 
 
 def is_schedule_file(path) -> bool:
