@@ -8,7 +8,6 @@ model, m for the control-oriented model), actuator values in N m or N.
 
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +35,8 @@ def write_columns_csv(path, cols: dict, units: dict | None = None) -> Path:
         units: column name -> unit; a column with a unit is headed ``name [unit]``
             (e.g. ``p_x [m]``), one without by its bare name.
     """
+    import csv
+
     path = Path(path)
     units = units or {}
     with path.open("w", newline="") as fh:
@@ -52,6 +53,8 @@ def read_columns_csv(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     Args:
         path: the CSV file.
     """
+    import csv
+
     with Path(path).open(newline="") as fh:
         lines = [line for line in fh if not line.startswith("#")]   # a partial file's status
     header = next(csv.reader(lines[:1]))

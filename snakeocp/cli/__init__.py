@@ -77,11 +77,33 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Run one ``snakeocp`` command; returns the exit status (2 for bad input).
 
+    Run as the program (``argv`` None: the ``snakeocp`` script, ``python -m
+    snakeocp``), the objects made by the imports, and at the end every object
+    left, are frozen out of the garbage collector's reach (:func:`gc.freeze`):
+    its collections during the run then do not walk the modules, and the
+    interpreter's exit does not walk what the run leaves (about 20 ms of CPU of
+    a Fig. 5 simulation). Exit handlers and flushing run as usual; a reference
+    cycle left at the exit is freed by the operating system instead of the
+    collector.
+
     Args:
         argv: the arguments after the program name (default ``sys.argv[1:]``).
     """
-    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv is not None:
+        return _main(list(argv))
+    import gc
+
+    try:
+        return _main(list(sys.argv[1:]), gc.freeze)
+    finally:
+        gc.freeze()
+
+
+def _main(argv: list, imported=None) -> int:
+    """:func:`main`; ``imported()`` is called once the command's modules are loaded."""
     parser = build_parser(argv[0] if argv else None)
+    if imported is not None:
+        imported()
     choices = parser._snakeocp_sub.choices
     if not argv or argv[0] not in choices:
         parser.parse_args(argv)                 # prints help or the usage error

@@ -23,7 +23,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
-import shutil
 from pathlib import Path
 
 #: the image suffixes matplotlib writes without extra libraries
@@ -88,6 +87,8 @@ def _writable_folder(path: Path, option: str, create: bool) -> None:
         raise ValueError(f"{option} {path}: {folder} is not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{option} {path}: the folder {folder} is not writable")
+    import shutil                     # here: a run without an output file never needs it
+
     try:
         free = shutil.disk_usage(folder).free
     except OSError:

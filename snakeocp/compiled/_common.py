@@ -7,7 +7,6 @@ import hashlib
 import json
 import os
 import platform
-import shutil
 import sys
 import time
 import warnings
@@ -72,12 +71,20 @@ def cache_dir() -> Path:
     return Path(base) / "snakeocp" / "compiled"
 
 
+_COMPILERS: dict[tuple, str | None] = {}
+
+
 def compiler() -> str | None:
-    """Path of the C compiler to use, or None when there is none."""
+    """Path of the C compiler to use, or None when there is none (looked up once
+    per process for each ``SNAKEOCP_CC`` and ``PATH``: a run asks for every entry)."""
     name = os.environ.get("SNAKEOCP_CC")
-    if name:
-        return shutil.which(name)
-    return shutil.which("gcc") or shutil.which("cc")
+    where = (name, os.environ.get("PATH"))
+    if where not in _COMPILERS:
+        import shutil
+
+        _COMPILERS[where] = (shutil.which(name) if name else
+                             shutil.which("gcc") or shutil.which("cc"))
+    return _COMPILERS[where]
 
 
 def eager() -> bool:
@@ -183,6 +190,28 @@ def fallback_notice(reason: str, name: str, t0: float) -> None:
                       CompileNotice, stacklevel=4)
 
 
+_KEYS: dict[tuple[str, str], str] = {}
+
+
+def entry_key(info: str, identity: str) -> str:
+    """The cache key of an entry: SHA-256 of its record ``info`` (JSON) and the
+    ``identity`` of what it is built from, computed once per process (an
+    integrator's DAE is asked for once per output grid, and its identity is the
+    serialised graph, half a megabyte to hash).
+
+    Args:
+        info: the entry's record as sorted JSON.
+        identity: what determines the source.
+    """
+    key = _KEYS.get((info, identity))
+    if key is None:
+        if len(_KEYS) >= 32:          # identities are big strings: keep a few
+            _KEYS.clear()
+        key = _KEYS[(info, identity)] = hashlib.sha256(
+            (info + "\n" + identity).encode()).hexdigest()[:32]
+    return key
+
+
 def cached_library(name: str, identity: str, source, extra: dict, folder, *,
                    build: bool = True):
     """``(path, "loaded" | "compiled")`` of the cache entry ``name-KEY.so`` (built
@@ -204,8 +233,6 @@ def cached_library(name: str, identity: str, source, extra: dict, folder, *,
     if cc is None:
         fallback_notice("no C compiler found (set SNAKEOCP_CC)", name, t0)
         return None, "vm"
-    from .background import (BIG_SOURCE, QUICK_FLAGS, background_enabled,
-                             start_background_build, try_lock)
     flags = compiler_flags()
     folder = Path(folder) if folder is not None else cache_dir()
 
@@ -213,11 +240,14 @@ def cached_library(name: str, identity: str, source, extra: dict, folder, *,
         info = {"function": name, "casadi": ca.__version__, "compiler": compiler_id(cc),
                 "flags": list(fl), "machine": platform.machine(), "platform": sys.platform,
                 **extra}
-        key = hashlib.sha256((json.dumps(info, sort_keys=True) + "\n" + identity).encode()
-                             ).hexdigest()[:32]
+        key = entry_key(json.dumps(info, sort_keys=True), identity)
         return info, key, folder / f"{name}-{key}.so", folder / f"{name}-{key}.json"
 
     info, key, lib, meta = entry(flags)
+    if entry_ok(lib, meta, key):          # the warm path: nothing else to look at
+        return lib, "loaded"
+    from .background import (BIG_SOURCE, QUICK_FLAGS, background_enabled,
+                             start_background_build, try_lock)
     stem = lib.stem
     # a large source is built at -O0 first, the asked flags in the background
     quick = entry(QUICK_FLAGS) if background_enabled() and flags != QUICK_FLAGS else None

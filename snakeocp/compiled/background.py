@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -92,6 +91,8 @@ def start_background_build(src: str, cc: str, flags, folder: Path, lib: Path, me
     tmp = src_file.with_suffix(".c.tmp")
     tmp.write_text(src)
     os.replace(tmp, src_file)
+    import subprocess                 # here: a run that loads its entries never needs it
+
     args = {"source": str(src_file), "lock": str(lib.with_suffix(".lock")), "cc": cc,
             "flags": list(flags), "folder": str(folder), "lib": str(lib), "meta": str(meta),
             "key": key, "info": info}
