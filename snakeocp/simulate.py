@@ -1,4 +1,4 @@
-"""Closed-loop simulation of either model with IDAS (default) or CVODES.
+"""Closed-loop simulation of either model with IDAS (default), CVODES or DOP853.
 
 The horizon is split at the switching times of the offset schedule so that no
 step straddles a discontinuity. Each segment ``[t_a, t_b]`` is integrated in
@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from .batch import batch_function
+from .compiled import NativeIntegrator
 from .closedloop import (SOLVERS, closed_loop_functions, gait_parameter_matrix,
                          integrator_inputs, segment_integrator)
 from .gaits import Gait, JointPD, gait_parameter_vector
@@ -131,7 +132,14 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
         x0: initial state (default zero, as in the paper).
         params: model coefficients: None (the model's preset), a params dataclass
             or a vector in ``model.param_names`` order.
-        solver: ``"idas"`` (default) or ``"cvodes"``.
+        solver: ``"idas"`` (default; the DAE), ``"cvodes"`` (the explicit ODE) or
+            ``"dop853"``: the explicit ODE and an explicit Runge-Kutta pair of
+            orders 8 and 5(3) with dense output, both compiled C and run without
+            CasADi (:mod:`snakeocp.compiled.native`); 3-6x faster than compiled
+            IDAS at equal accuracy, and more accurate at the same ``rtol``
+            (steps are taken on the error of the states, not of an index-1
+            DAE). It needs a C compiler and compilation on (a ValueError,
+            :class:`~snakeocp.compiled.NativeSolverUnavailable`, says why not).
         rtol, atol: integrator tolerances (rtol in (0, 1), atol in [1e-20, 1)).
         max_steps: most integrator steps per output interval (>= 1).
         progress: called as ``progress(t_reached, t_final)`` after each segment.
@@ -287,8 +295,15 @@ def _stats(buf) -> dict:
 
 
 def _evaluate_into(F, args: dict, n_x: int, n_out: int):
-    """Evaluate the integrator ``F`` writing into arrays of ours, so that the output
-    samples it reached before stopping early survive the error.
+    if isinstance(F, NativeIntegrator):
+        return F.run(args["x0"], args["p"])
+    return _evaluate_casadi_into(F, args, n_x, n_out)
+
+
+def _evaluate_casadi_into(F, args: dict, n_x: int, n_out: int):
+    """Evaluate the CasADi integrator ``F`` writing into arrays of ours, so that the
+    output samples it reached before stopping early survive the error (a compiled
+    :class:`~snakeocp.compiled.NativeIntegrator` does the same by itself).
 
     Returns ``(xs, error, stats)``: the states at the output points reached
     (``(r, n_x)``, ``r = n_out`` on success); None, or the ``RuntimeError`` that

@@ -57,7 +57,11 @@ def add_gait_arguments(p) -> None:
                    help="PD on commanded joint accelerations (eq. 41, default) or on torques")
     p.add_argument("--t-final", type=float, help="horizon [s]")
     p.add_argument("--dt", type=float, help="output sample spacing [s] (default 0.05)")
-    p.add_argument("--solver", choices=["idas", "cvodes"], default="idas")
+    p.add_argument("--solver", choices=["idas", "cvodes", "dop853"], default="idas",
+                   help="idas: the DAE (default); cvodes: the explicit ODE; dop853: the "
+                        "explicit ODE with an 8th-order Runge-Kutta integrator, both "
+                        "compiled C (needs a C compiler; 3-6x faster than idas at equal "
+                        "accuracy, and more accurate at the same --rtol)")
     p.add_argument("--rtol", type=float, default=1e-8)
     p.add_argument("--atol", type=float, default=1e-8)
     p.add_argument("--quadratic-drag", action="store_true",

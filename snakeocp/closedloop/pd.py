@@ -67,7 +67,8 @@ __all__ = ["CONTROLLER_KINDS", "SOLVERS", "closed_loop_functions", "closed_loop_
            "loop_symbols", "pd_command", "realised_motion", "segment_integrator"]
 
 CONTROLLER_KINDS = ("acceleration", "torque")
-SOLVERS = ("idas", "cvodes")
+#: "dop853": compiled C only (snakeocp.compiled.native), on the explicit ODE
+SOLVERS = ("idas", "cvodes", "dop853")
 
 
 def _check_kind(kind: str) -> None:
@@ -203,7 +204,8 @@ def _pd_dae(model: Model, kind: str, t, x, g, p, time_scale) -> dict:
 
 def segment_integrator(model: Model, kind: str, solver: str, grid: tuple[float, ...],
                        rtol: float, atol: float, max_steps: int, *,
-                       differentiable: bool = False) -> ca.Function:
+                       differentiable: bool = False
+                       ) -> ca.Function | compiled.NativeIntegrator:
     """Integrator of the closed loop over one segment ``[t_a, t_a + duration]``.
 
     It runs in normalised time ``tau in [0, 1]`` with the parameter vector
@@ -214,7 +216,13 @@ def segment_integrator(model: Model, kind: str, solver: str, grid: tuple[float, 
     Args:
         model: the model.
         kind: the PD law, ``"acceleration"`` or ``"torque"``.
-        solver: ``"idas"`` (the DAE) or ``"cvodes"`` (the explicit ODE).
+        solver: ``"idas"`` (the DAE), ``"cvodes"`` (the explicit ODE) or
+            ``"dop853"`` (the explicit ODE in compiled C with an explicit
+            Runge-Kutta integrator, :func:`snakeocp.compiled.ode_integrator`:
+            a :class:`~snakeocp.compiled.NativeIntegrator`, run with its ``run``
+            method, not a CasADi Function; raises
+            :class:`~snakeocp.compiled.NativeSolverUnavailable` where it cannot
+            be compiled).
         grid: output points in normalised time, increasing, in (0, 1].
         rtol, atol: integrator tolerances.
         max_steps: most steps per output interval.
@@ -238,16 +246,29 @@ def segment_integrator(model: Model, kind: str, solver: str, grid: tuple[float, 
 
 def _new_integrator(model: Model, kind: str, solver: str, grid: tuple[float, ...],
                     rtol: float, atol: float, max_steps: int,
-                    differentiable: bool = False) -> ca.Function:
+                    differentiable: bool = False
+                    ) -> ca.Function | compiled.NativeIntegrator:
     # the DAE does not depend on the grid or the tolerances: built once per model
     # (a run split at offset switches asks for one integrator per segment length)
     dae, solver_opts = model.cached(("segment_dae", kind, solver),
                                     lambda: _segment_dae(model, kind, solver))
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, **solver_opts}
     name = f"{model.name.replace('-', '_')}_{solver}_{kind}"
+    if solver == "dop853":
+        if differentiable:
+            raise ValueError("solver 'dop853' (compiled C) has no derivatives; use 'idas' "
+                             "or 'cvodes' for a differentiable integrator")
+        f = model.cached(("segment_ode", kind), lambda: _segment_ode(dae, name))
+        return compiled.ode_integrator(name, f, grid, rtol, atol, max_steps)
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, **solver_opts}
     if differentiable:
         return ca.integrator(name, solver, dae, 0.0, list(grid), opts)
     return compiled.integrator(name, solver, dae, 0.0, grid, opts)
+
+
+def _segment_ode(dae: dict, name: str) -> ca.Function:
+    """The explicit closed loop of ``dae`` (the CVODES form) as ``f(tau, x, P)``."""
+    return ca.Function(f"{name}_ode", [dae["t"], dae["x"], dae["p"]], [dae["ode"]],
+                       ["tau", "x", "p"], ["xdot"])
 
 
 def _segment_dae(model: Model, kind: str, solver: str) -> tuple[dict, dict]:

@@ -1,6 +1,6 @@
 """Compiled CasADi Functions and integrators with a per-user disk cache.
 
-Three kinds of entries, all keyed by what built them and checked before use:
+Four kinds of entries, all keyed by what built them and checked before use:
 
 * :func:`integrator`: a ``casadi.integrator`` built on its DAE and the DAE's
   Jacobian compiled into a shared library (``NAME_dae-KEY.so``, one per DAE,
@@ -8,6 +8,10 @@ Three kinds of entries, all keyed by what built them and checked before use:
   for bit;
 * :func:`compile_function`: one Function (and its Jacobian) as a shared library
   (``NAME-KEY.so``), used for outputs evaluated along a trajectory;
+* :func:`ode_integrator`: an explicit ODE's C and an adaptive Runge-Kutta
+  integrator (DOP853) in C that calls it, one library (``NAME_dop853-KEY.so``)
+  loaded with ``ctypes``; no CasADi runtime in the integration, and no fallback
+  (:mod:`snakeocp.compiled.native`);
 * :func:`load_or_build`: symbolic graphs (a model's Functions) serialised
   (``NAME-KEY.graph``), so a process does not rebuild them.
 
@@ -50,10 +54,11 @@ from ._common import (REPORTS, CompileNotice, CompileReport, cache_dir, compiler
 from .functions import compile_function, compile_library
 from .graphs import load_or_build, package_fingerprint
 from .integrators import integrator
+from .native import NativeIntegrator, NativeSolverUnavailable, ode_integrator
 
 __all__ = ["CompileNotice", "CompileReport", "REPORTS", "cache_dir", "cache_info", "clear_cache",
            "compile_function", "compile_library", "compiler", "enabled", "integrator",
-           "load_or_build",
+           "load_or_build", "NativeIntegrator", "NativeSolverUnavailable", "ode_integrator",
            "package_fingerprint", "set_enabled"]
 
 

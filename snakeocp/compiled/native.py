@@ -1,0 +1,394 @@
+"""An explicit Runge-Kutta integrator in C, compiled with an ODE's generated C.
+
+:func:`ode_integrator` writes the C of an explicit ODE ``xdot = f(t, x, p)``
+(CasADi's code generator) and of a small adaptive integrator that calls it
+directly, compiles both into one shared library kept in the disk cache (keyed,
+locked and checksummed as every entry of :mod:`snakeocp.compiled`) and loads it
+with ``ctypes``. No CasADi runtime runs inside the integration: no virtual
+machine, no timers around each call, no linear algebra.
+
+The method is DOP853 (Dormand and Prince's pair of orders 8 and 5(3), Hairer's
+error estimator and step size control, coefficients in
+:mod:`snakeocp.compiled.dop853_tableau`), with its 7th-order dense output onto
+the output grid:
+
+* a step is accepted when the scaled error norm ``err`` is at most 1, with
+  ``sc_i = atol + rtol * max(|x_i|, |x_new_i|)`` and
+  ``err = h ||e5||^2 / sqrt(n (||e5||^2 + 0.01 ||e3||^2))`` (norms of the
+  two estimators divided by ``sc``);
+* the next step is ``h * min(6, max(1/3, 0.9 err^(-1/8)))``, not larger than
+  the last after a rejection; the first step is Hairer's estimate from
+  ``f(t0, x0)`` and one Euler step;
+* an output time inside a step is interpolated (three more evaluations of
+  ``f`` for that step); the end of the run is a step end;
+* a NaN or inf from ``f`` rejects the step and shrinks it tenfold; when the step
+  size collapses after one, the run stops with ``RHSFUNC_FAIL`` (a blown-up
+  state or coefficient), otherwise with ``ERR_FAIL``; more than ``max_steps``
+  steps between two output times stop it with ``TOO_MUCH_WORK`` (the words of
+  :mod:`snakeocp.simulate` for CVODES's codes of the same names).
+
+The C integrates in calls of at most :data:`EVALUATIONS_PER_CALL` evaluations
+of ``f`` and returns to Python between them, so Ctrl-C stops a long run within
+a fraction of a second; the samples reached are kept.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from . import dop853_tableau as tab
+from ._common import REPORTS, CompileReport, cached_library, compiler, enabled
+
+if TYPE_CHECKING:                       # ctypes is imported when first used (start-up)
+    import ctypes
+
+__all__ = ["EVALUATIONS_PER_CALL", "NativeIntegrator", "NativeSolverUnavailable",
+           "ode_integrator"]
+
+#: evaluations of ``f`` per call into C (about 0.05 s for the complex model)
+EVALUATIONS_PER_CALL = 40000
+
+#: Hairer's PI stabilisation of the step control (0: the plain controller; 0.04 took
+#: 10-15 % more evaluations on Fig. 5 of both models, though fewer rejections)
+BETA = 0.0
+
+#: the driver's return codes and the words of the failure codes
+_CODES = {2: "TOO_MUCH_WORK", 3: "ERR_FAIL", 4: "RHSFUNC_FAIL", 5: "out of memory"}
+
+
+class NativeSolverUnavailable(ValueError):
+    """The compiled integrator cannot run here (compilation off, no compiler, or
+    the build failed); the message says why and what to use instead."""
+
+
+def _combination(target: str, base: str, row: dict, scale: str = "h") -> str:
+    """C for ``target[i] = base[i] + scale * sum_j row[j] * K[j][i]`` over i."""
+    terms = " + ".join(f"({v!r}) * K[{j}][i]" for j, v in row.items())
+    return (f"    for (i = 0; i < NX; ++i) {target}[i] = {base}[i] + {scale} * ({terms});\n")
+
+
+def _stages_source() -> str:
+    """C of the step (stages 1-11 and the new state) and of the dense output."""
+    step = ["static int step_stages(rk_ctx* c, double t, double h, const double* x,\n"
+            "                       double** K, double* y, double* xnew) {\n    int i;\n"]
+    for s in range(1, tab.N_STAGES):
+        step.append(_combination("y", "x", tab.A[s]))
+        step.append(f"    if (rhs(c, t + ({tab.C[s]!r}) * h, y, K[{s}])) return 1;\n")
+    step.append(_combination("xnew", "x", tab.A[tab.N_STAGES]))
+    step.append("    return 0;\n}\n\n")
+    err = ["static double error_norm(double h, double** K, const double* x,\n"
+           "                         const double* xnew, double rtol, double atol) {\n"
+           "    double e5 = 0.0, e3 = 0.0, d5, d3, sc, deno; int i;\n"
+           "    for (i = 0; i < NX; ++i) {\n"
+           "        sc = atol + rtol * fmax(fabs(x[i]), fabs(xnew[i]));\n"]
+    for name, row in (("d5", tab.E5), ("d3", tab.E3)):
+        terms = " + ".join(f"({v!r}) * K[{j}][i]" for j, v in row.items())
+        err.append(f"        {name} = ({terms}) / sc;\n")
+    err.append("        e5 += d5 * d5; e3 += d3 * d3;\n    }\n"
+               "    if (e5 == 0.0 && e3 == 0.0) return 0.0;\n"
+               "    deno = e5 + 0.01 * e3;\n"
+               "    return fabs(h) * e5 / sqrt(deno * NX);\n}\n\n")
+    dense = ["static int dense_coefficients(rk_ctx* c, double t, double h, const double* x,\n"
+             "                              const double* xnew, double** K, double* y,\n"
+             "                              double** F) {\n    int i;\n"]
+    for s in range(tab.N_STAGES + 1, tab.N_STAGES_DENSE):
+        dense.append(_combination("y", "x", tab.A[s]))
+        dense.append(f"    if (rhs(c, t + ({tab.C[s]!r}) * h, y, K[{s}])) return 1;\n")
+    dense.append("    for (i = 0; i < NX; ++i) {\n"
+                 "        double dx = xnew[i] - x[i];\n"
+                 "        F[0][i] = dx;\n"
+                 "        F[1][i] = h * K[0][i] - dx;\n"
+                 "        F[2][i] = 2.0 * dx - h * (K[12][i] + K[0][i]);\n    }\n")
+    for r, row in enumerate(tab.D):
+        terms = " + ".join(f"({v!r}) * K[{j}][i]" for j, v in row.items())
+        dense.append(f"    for (i = 0; i < NX; ++i) F[{r + 3}][i] = h * ({terms});\n")
+    dense.append("    return 0;\n}\n\n")
+    return "".join(step + err + dense)
+
+
+_DRIVER = r"""
+/* snakeocp.compiled.native: DOP853 with dense output, calling the ODE above */
+#include <float.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define NX @NX@
+#define BETA @BETA@
+enum { DONE = 0, BUDGET = 1, TOO_MUCH_WORK = 2, STEP_TOO_SMALL = 3, NOT_FINITE = 4,
+       NO_MEMORY = 5 };
+
+typedef struct { const double* p; casadi_int* iw; double* w; long long nfev; } rk_ctx;
+
+static int rhs(rk_ctx* c, double t, const double* x, double* out) {
+    const double* arg[@SZ_ARG@]; double* res[@SZ_RES@]; int i;
+    arg[0] = &t; arg[1] = x; arg[2] = c->p; res[0] = out;
+    c->nfev++;
+    if (@FNAME@(arg, res, c->iw, c->w, 0)) return 1;
+    for (i = 0; i < NX; ++i) if (!isfinite(out[i])) return 1;
+    return 0;
+}
+
+@STAGES@
+static double scaled_norm(const double* v, const double* x, double rtol, double atol) {
+    double s = 0.0, q; int i;
+    for (i = 0; i < NX; ++i) { q = v[i] / (atol + rtol * fabs(x[i])); s += q * q; }
+    return sqrt(s / NX);
+}
+
+/* Hairer's starting step from f(t, x) and one explicit Euler step */
+static double first_step(rk_ctx* c, double t, double hmax, const double* x, double** K,
+                         double* y, double rtol, double atol) {
+    double d0 = scaled_norm(x, x, rtol, atol), d1 = scaled_norm(K[0], x, rtol, atol);
+    double h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1, d2, h1; int i;
+    h = fmin(h, hmax);
+    for (i = 0; i < NX; ++i) y[i] = x[i] + h * K[0][i];
+    if (rhs(c, t + h, y, K[1])) return 1e-6 * hmax;
+    for (i = 0; i < NX; ++i) K[1][i] -= K[0][i];
+    d2 = scaled_norm(K[1], x, rtol, atol) / h;
+    h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6, h * 1e-3) : pow(0.01 / fmax(d1, d2), 1.0 / 8.0);
+    return fmin(fmin(100.0 * h, h1), hmax);
+}
+
+static void interpolate(double s, const double* x, double** F, double* out) {
+    int i;
+    for (i = 0; i < NX; ++i)
+        out[i] = x[i] + s * (F[0][i] + (1.0 - s) * (F[1][i] + s * (F[2][i] + (1.0 - s) * (
+                 F[3][i] + s * (F[4][i] + (1.0 - s) * (F[5][i] + s * F[6][i]))))));
+}
+
+/* Integrate from *t_io, x_io to grid[n_out - 1], writing the state at each grid
+   time into xout (row by row); *h_io: step to try (0: estimate it), the next step
+   on return. counters += [steps, accepted, rejected, evaluations]. Returns DONE,
+   BUDGET (max_fev evaluations used: call again from *t_io with the grid times not
+   reached) or a failure code; *reached: grid times written. */
+int snake_dop853(double* t_io, double* x_io, double* h_io, const double* p, int n_out,
+                 const double* grid, double* xout, double rtol, double atol,
+                 long long max_steps, long long max_fev, long long* counters, int* reached) {
+    double *mem = malloc(sizeof(double) * (NX * 26 + @SZ_W@ + 1));
+    casadi_int *iw = malloc(sizeof(casadi_int) * (@SZ_IW@ + 1));
+    double *K[16], *F[7], *x, *y, *xnew, *tmp, t = *t_io, tend = grid[n_out - 1];
+    double h = *h_io, err, fac, tnew, err_old = 1e-4;
+    long long since_output = 0; int k = 0, status = DONE, i, last, rejected = 0, bad = 0;
+    int dense_ready;
+    rk_ctx c;
+    if (!mem || !iw) { free(mem); free(iw); *reached = 0; return NO_MEMORY; }
+    for (i = 0; i < 16; ++i) K[i] = mem + i * NX;
+    for (i = 0; i < 7; ++i) F[i] = mem + (16 + i) * NX;
+    x = mem + 23 * NX; y = mem + 24 * NX; xnew = mem + 25 * NX;
+    c.p = p; c.iw = iw; c.w = mem + 26 * NX; c.nfev = 0;
+    memcpy(x, x_io, sizeof(double) * NX);
+    if (rhs(&c, t, x, K[0])) status = NOT_FINITE;
+    else if (!(h > 0.0)) h = first_step(&c, t, tend - t, x, K, y, rtol, atol);
+    while (status == DONE && k < n_out) {
+        if (c.nfev >= max_fev) { status = BUDGET; break; }
+        if (since_output >= max_steps) { status = TOO_MUCH_WORK; break; }
+        if (h < 16.0 * DBL_EPSILON * fmax(fabs(t), 1.0)) {
+            status = bad ? NOT_FINITE : STEP_TOO_SMALL; break;
+        }
+        last = t + 1.01 * h >= tend;
+        if (last) h = tend - t;
+        since_output++; counters[0]++;
+        tnew = last ? tend : t + h;
+        /* a NaN or inf anywhere (a stage, the estimate, f at the new state) is bad */
+        bad = step_stages(&c, t, h, x, K, y, xnew);
+        err = bad ? NAN : error_norm(h, K, x, xnew, rtol, atol);
+        if (!bad && err <= 1.0) bad = rhs(&c, tnew, xnew, K[12]);
+        else if (!bad && !(err <= HUGE_VAL)) bad = 1;
+        if (bad || err > 1.0) {
+            fac = bad ? 0.1 : fmax(1.0 / 3.0, 0.9 * pow(err, -1.0 / 8.0));
+            h *= fac; rejected = 1; counters[2]++;
+            continue;
+        }
+        bad = 0; counters[1]++;
+        dense_ready = 0;
+        while (k < n_out && grid[k] <= tnew) {
+            if (grid[k] == tnew) memcpy(xout + (size_t)k * NX, xnew, sizeof(double) * NX);
+            else {
+                if (!dense_ready && dense_coefficients(&c, t, h, x, xnew, K, y, F)) {
+                    status = NOT_FINITE; break;
+                }
+                dense_ready = 1;
+                interpolate((grid[k] - t) / h, x, F, xout + (size_t)k * NX);
+            }
+            k++; since_output = 0;
+        }
+        if (status != DONE) break;
+        /* PI control (Hairer's beta): less chatter where stability limits the step */
+        fac = 0.9 * pow(fmax(err, 1e-10), BETA * 0.2 - 0.125) * pow(err_old, BETA);
+        fac = fmin(6.0, fmax(1.0 / 3.0, fac));
+        if (rejected) fac = fmin(fac, 1.0);
+        err_old = fmax(err, 1e-4);
+        rejected = 0;
+        h *= fac; t = tnew;
+        tmp = x; x = xnew; xnew = tmp;
+        tmp = K[0]; K[0] = K[12]; K[12] = tmp;
+    }
+    *t_io = t; *h_io = h; *reached = k;
+    memcpy(x_io, x, sizeof(double) * NX);
+    counters[3] += c.nfev;
+    free(mem); free(iw);
+    return status;
+}
+"""
+
+
+def _source(f: ca.Function) -> str:
+    cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+    cg.add(f)
+    driver = (_DRIVER.replace("@NX@", str(f.nnz_in(1))).replace("@FNAME@", f.name())
+              .replace("@BETA@", repr(BETA))
+              .replace("@SZ_ARG@", str(max(f.sz_arg(), 3)))
+              .replace("@SZ_RES@", str(max(f.sz_res(), 1)))
+              .replace("@SZ_W@", str(f.sz_w())).replace("@SZ_IW@", str(f.sz_iw()))
+              .replace("@STAGES@", _stages_source()))
+    return cg.dump() + driver
+
+
+#: loaded libraries by path, and the library of each ODE Function asked for
+_LIBRARIES: dict[str, ctypes.CDLL] = {}
+_BY_FUNCTION: dict[int, tuple] = {}
+
+
+def _library(name: str, f: ca.Function) -> ctypes.CDLL:
+    """The compiled library of ``f`` with the integrator, from the cache (built when
+    missing), loaded once per process."""
+    hit = _BY_FUNCTION.get(id(f))
+    if hit is not None and hit[0] is f:
+        return hit[1]
+    t0 = time.perf_counter()
+    why = _unavailable()
+    if why:
+        raise NativeSolverUnavailable(why)
+    identity = f"dop853\n{BETA}\n{_DRIVER}\n{_stages_source()}\n{f.serialize()}"
+    n_reports = len(REPORTS)
+    path, action = cached_library(f"{name}_dop853", identity, lambda: _source(f),
+                                  {"integrator": name, "solver": "dop853"}, None)
+    if path is None:
+        reasons = [r.reason for r in REPORTS[n_reports:] if r.reason]
+        raise NativeSolverUnavailable(
+            "solver 'dop853' runs compiled C and its library could not be built"
+            + (f" ({reasons[-1]})" if reasons else "") + "; use solver 'idas' or 'cvodes'")
+    key = str(path)
+    if key not in _LIBRARIES:
+        import ctypes
+
+        lib = ctypes.CDLL(key)
+        dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+        lib.snake_dop853.argtypes = [dp, dp, dp, dp, ctypes.c_int, dp, dp, ctypes.c_double,
+                                     ctypes.c_double, ctypes.c_longlong, ctypes.c_longlong,
+                                     ctypes.POINTER(ctypes.c_longlong), ip]
+        lib.snake_dop853.restype = ctypes.c_int
+        _LIBRARIES[key] = lib
+    if len(_BY_FUNCTION) >= 32:
+        _BY_FUNCTION.clear()
+    _BY_FUNCTION[id(f)] = (f, _LIBRARIES[key])
+    REPORTS.append(CompileReport(f"{name}_dop853", action, time.perf_counter() - t0, key))
+    return _LIBRARIES[key]
+
+
+def _unavailable() -> str:
+    """Why the compiled integrator cannot run here, or ``""``."""
+    if not enabled():
+        return ("solver 'dop853' runs compiled C, and compilation is switched off "
+                "(--no-compile or SNAKEOCP_NO_COMPILE=1); use solver 'idas' or 'cvodes'")
+    if compiler() is None:
+        return ("solver 'dop853' runs compiled C, and no C compiler was found (install gcc "
+                "or set SNAKEOCP_CC); use solver 'idas' or 'cvodes'")
+    return ""
+
+
+class NativeIntegrator:
+    """The compiled DOP853 integrator of one ODE on one output grid.
+
+    Built by :func:`ode_integrator`; :meth:`run` integrates from ``t = 0``.
+
+    Args:
+        lib: the loaded library (from :func:`ode_integrator`).
+        n_x: number of states.
+        grid: output times, increasing, in (0, t_end]; the last is the end.
+        rtol, atol: relative and absolute tolerances of the error test.
+        max_steps: most steps between two output times.
+    """
+
+    def __init__(self, lib: ctypes.CDLL, n_x: int, grid, rtol: float, atol: float,
+                 max_steps: int):
+        self.lib, self.n_x = lib, int(n_x)
+        self.grid = np.ascontiguousarray(grid, dtype=float)
+        self.rtol, self.atol, self.max_steps = float(rtol), float(atol), int(max_steps)
+
+    def run(self, x0, p) -> tuple[np.ndarray, RuntimeError | None, dict]:
+        """Integrate from ``x0`` at ``t = 0`` with parameters ``p``.
+
+        Args:
+            x0: initial state (``n_x``).
+            p: the ODE's parameter vector.
+
+        Returns:
+            ``(xs, error, stats)``: the states at the output times reached, shape
+            ``(r, n_x)`` (``r = len(grid)`` on success); None or a RuntimeError
+            whose text holds the failure code (``TOO_MUCH_WORK``, ``ERR_FAIL``,
+            ``RHSFUNC_FAIL``) or ``interrupted`` (Ctrl-C between two calls into
+            C); ``n_steps``, ``n_accepted``, ``n_rejected``, ``n_fev``.
+        """
+        import ctypes
+
+        dp = ctypes.POINTER(ctypes.c_double)
+        n_out = self.grid.size
+        x = np.array(x0, dtype=float).ravel()
+        par = np.ascontiguousarray(p, dtype=float).ravel()
+        xs = np.full((n_out, self.n_x), np.nan)
+        t, h = ctypes.c_double(0.0), ctypes.c_double(0.0)
+        counters = (ctypes.c_longlong * 4)()
+        reached, done, code = ctypes.c_int(0), 0, 1
+        error = None
+        try:
+            while code == 1 and done < n_out:
+                code = self.lib.snake_dop853(
+                    ctypes.byref(t), x.ctypes.data_as(dp), ctypes.byref(h),
+                    par.ctypes.data_as(dp), n_out - done,
+                    self.grid[done:].ctypes.data_as(dp), xs[done:].ctypes.data_as(dp),
+                    self.rtol, self.atol, self.max_steps, EVALUATIONS_PER_CALL, counters,
+                    ctypes.byref(reached))
+                done += reached.value
+        except KeyboardInterrupt:
+            # the rows written are finite, the rest still NaN (the interrupt may
+            # come between the call's return and the count above)
+            finite = np.all(np.isfinite(xs), axis=1)
+            done = n_out if finite.all() else int(np.argmin(finite))
+            error = RuntimeError("dop853 interrupted")
+        if error is None and code > 1:
+            error = RuntimeError(f"dop853 failed at t = {t.value:.6g}: {_CODES[code]}")
+        stats = dict(zip(("n_steps", "n_accepted", "n_rejected", "n_fev"), list(counters)))
+        return xs[:done], error, stats
+
+
+def ode_integrator(name: str, f: ca.Function, grid, rtol: float, atol: float,
+                   max_steps: int) -> NativeIntegrator:
+    """The compiled DOP853 integrator of ``xdot = f(t, x, p)`` on ``grid``.
+
+    The library (``f``'s generated C and the integrator) is built on the first
+    request and kept in the disk cache; every grid and tolerance of ``f`` shares
+    it. There is no fallback: where it cannot be built, it raises.
+
+    Args:
+        name: the cache entry's name (the library is ``NAME_dop853-KEY.so``).
+        f: a CasADi Function of ``(t, x, p)`` (scalar, column, column) with one
+            output, ``xdot`` (same size as ``x``).
+        grid: output times, strictly increasing, in (0, t_end]; the run ends at
+            the last.
+        rtol, atol: tolerances of the error test.
+        max_steps: most steps between two output times.
+
+    Raises:
+        NativeSolverUnavailable: compilation is off, no C compiler was found or
+            the build failed (a ValueError: the message says which and what to
+            use instead).
+    """
+    if f.n_in() != 3 or f.n_out() != 1 or f.nnz_out(0) != f.nnz_in(1) or f.nnz_in(0) != 1:
+        raise ValueError(f"f must be a Function of (t, x, p) returning xdot, got {f}")
+    return NativeIntegrator(_library(name, f), f.nnz_in(1), grid, rtol, atol, max_steps)

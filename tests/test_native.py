@@ -1,0 +1,148 @@
+"""The compiled DOP853 integrator (snakeocp.compiled.native): its order and dense
+output against exact solutions, step rejection, NaN and work-limit failures in
+words, resumed calls, and the closed loop against IDAS on a small model."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from snakeocp import ComplexParams, ControlOrientedParams, compiled, make_model
+from snakeocp.compiled import native
+from snakeocp.gaits import Gait, OffsetSchedule
+from snakeocp.simulate import simulate
+from snakeocp.status import Status
+
+pytestmark = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("SNAKEOCP_CC", raising=False)
+    compiled.set_enabled(True)
+    yield tmp_path / "cache"
+    compiled.set_enabled(None)
+
+
+def _oscillator():
+    """x'' = -w^2 x - 2 z w x' (p = [w, z]): exact solution known."""
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("p", 2)
+    xdot = ca.vertcat(x[1], -p[0] ** 2 * x[0] - 2 * p[1] * p[0] * x[1])
+    return ca.Function("osc_test", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])
+
+
+def _exact(t, w, z):
+    """The oscillator from x = 1, x' = 0 (under-damped)."""
+    wd = w * np.sqrt(1 - z ** 2)
+    e = np.exp(-z * w * t)
+    return np.stack([e * (np.cos(wd * t) + z * w / wd * np.sin(wd * t)),
+                     -e * (w ** 2 / wd) * np.sin(wd * t)], axis=1)
+
+
+def test_dense_output_and_order_against_the_exact_solution(cache):
+    """Output times inside the steps (200 per unit time, a few per step) are as
+    accurate as the step ends, and the error falls with the tolerance as an
+    8th-order method's does (about tol^(8/9) per step size), with fewer than
+    twice the evaluations per decade."""
+    f, w, z = _oscillator(), 7.0, 0.05
+    grid = np.linspace(0.005, 3.0, 600)
+    errors, evals = [], []
+    for tol in (1e-6, 1e-8, 1e-10):
+        F = native.ode_integrator("osc", f, grid, tol, tol, 10000)
+        xs, error, stats = F.run([1.0, 0.0], [w, z])
+        assert error is None and xs.shape == (600, 2)
+        assert stats["n_steps"] < 600 / 2        # several outputs inside each step
+        errors.append(np.max(np.abs(xs - _exact(grid, w, z))))
+        evals.append(stats["n_fev"])
+    assert errors[0] < 1e-4 and errors[2] < 1e-8
+    assert errors[1] < errors[0] / 30 and errors[2] < errors[1] / 30
+    assert evals[1] < 2.5 * evals[0] and evals[2] < 2.5 * evals[1]
+
+
+def test_a_too_long_first_try_is_rejected_and_the_result_still_accurate(cache):
+    """Stiff decay x' = -k x from a step far beyond the stable one: rejected steps,
+    then the exact e^(-k t) to the tolerance."""
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x"), ca.SX.sym("p")
+    f = ca.Function("decay_test", [t, x, p], [-p * x + ca.cos(t)], ["t", "x", "p"], ["xdot"])
+    k, grid = 300.0, np.linspace(0.05, 1.0, 20)
+    F = native.ode_integrator("decay", f, grid, 1e-9, 1e-12, 100000)
+    xs, error, stats = F.run([1.0], [k])
+    assert error is None and stats["n_rejected"] > 0
+    exact = (np.exp(-k * grid) * (1 - k / (1 + k * k))
+             + (k * np.cos(grid) + np.sin(grid)) / (1 + k * k))
+    assert np.max(np.abs(xs[:, 0] - exact)) < 1e-8
+
+
+def test_nan_stops_the_run_in_words_and_keeps_the_samples_before(cache):
+    """x' = sqrt(1 - 4 t): NaN past t = 0.25; samples before it are kept and exact."""
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x"), ca.SX.sym("p")
+    f = ca.Function("nan_test", [t, x, p], [p * ca.sqrt(1 - 4 * t)], ["t", "x", "p"], ["xdot"])
+    grid = np.linspace(0.02, 1.0, 50)
+    xs, error, _ = native.ode_integrator("nan", f, grid, 1e-8, 1e-8, 10000).run([0.0], [1.0])
+    assert error is not None and "RHSFUNC_FAIL" in str(error)
+    assert 5 <= len(xs) <= 13 and np.all(np.isfinite(xs))
+    exact = (1 - (1 - 4 * grid[:len(xs)]) ** 1.5) / 6
+    assert np.max(np.abs(xs[:, 0] - exact)) < 1e-6
+    xs, error, _ = native.ode_integrator("nan", f, grid, 1e-8, 1e-8, 10000).run([0.0],
+                                                                             [np.nan])
+    assert len(xs) == 0 and "RHSFUNC_FAIL" in str(error)
+    F = native.ode_integrator("osc", _oscillator(), grid, 1e-10, 1e-10, 3)
+    xs, error, _ = F.run([1.0, 0.0], [60.0, 0.0])
+    assert "TOO_MUCH_WORK" in str(error) and len(xs) < grid.size
+
+
+def test_calls_resumed_after_the_evaluation_budget_give_the_same_numbers(cache,
+                                                                        monkeypatch):
+    """The run returns to Python every EVALUATIONS_PER_CALL evaluations (for Ctrl-C);
+    resuming continues the same steps: bit-identical to one call."""
+    grid = np.linspace(0.01, 5.0, 500)
+    F = native.ode_integrator("osc", _oscillator(), grid, 1e-9, 1e-9, 10000)
+    one, _, s1 = F.run([1.0, 0.0], [7.0, 0.05])
+    monkeypatch.setattr(native, "EVALUATIONS_PER_CALL", 50)
+    many, error, s2 = F.run([1.0, 0.0], [7.0, 0.05])
+    assert error is None and s2["n_steps"] == s1["n_steps"]
+    assert np.array_equal(one, many)
+
+
+@pytest.mark.parametrize("name", ["control-oriented", "complex"])
+def test_closed_loop_agrees_with_idas_at_tight_tolerance(cache, name):
+    """Both models (N = 3) through an offset switch: every state at every sample
+    within 1e-8 of IDAS at 1e-11, and the same final position to 1e-9 m."""
+    params = (ControlOrientedParams if name == "control-oriented" else ComplexParams).paper(3)
+    model = make_model(name, params)
+    amp = 0.05 if name == "control-oriented" else 0.5
+    gait = Gait("lateral", amp, offset=OffsetSchedule(((1.0, 2.0, 0.2 * amp),)))
+    t = np.linspace(0, 3, 61)
+    ref = simulate(model, gait, timepts=t, rtol=1e-11, atol=1e-11)
+    tr = simulate(model, gait, timepts=t, rtol=1e-10, atol=1e-10, solver="dop853")
+    assert tr.status is Status.SUCCESS and tr.solver_stats["segments"] == 3
+    assert tr.settings["solver"] == "dop853"
+    assert np.max(np.abs(tr.x - ref.x)) < 1e-8
+    assert np.max(np.abs(tr.cm_position[-1] - ref.cm_position[-1])) < 1e-9
+    assert np.max(np.abs(tr.u - ref.u)) < 1e-6
+
+
+def test_blown_up_coefficient_gives_the_reason_in_words(cache):
+    """As with IDAS: a NaN coefficient ends the run with the partial trajectory and
+    the words, not a code."""
+    model = make_model("control-oriented", ControlOrientedParams.paper(3))
+    p = model.params_vector()
+    p[model.param_names.index("c_n")] = float("nan")
+    tr = simulate(model, Gait("lateral", 0.04), timepts=np.linspace(0, 2, 21), params=p,
+                  solver="dop853", raise_on_failure=False)
+    assert tr.status is Status.INTEGRATOR_FAILED and tr.t.size >= 1
+    assert "integrator dop853 failed between t = 0 s and t = 0.1 s" in tr.message
+    assert "NaN or inf" in tr.message and "RHSFUNC" not in tr.message
+
+
+def test_it_refuses_clearly_where_it_cannot_run(cache, monkeypatch):
+    model = make_model("control-oriented", ControlOrientedParams.paper(3))
+    compiled.set_enabled(False)
+    with pytest.raises(ValueError, match="compilation is switched off"):
+        simulate(model, Gait("lateral", 0.04), timepts=[0, 1], solver="dop853")
+    compiled.set_enabled(True)
+    monkeypatch.setenv("SNAKEOCP_CC", "no-such-compiler-here")
+    native._BY_FUNCTION.clear()
+    with pytest.raises(compiled.NativeSolverUnavailable, match="no C compiler"):
+        simulate(model, Gait("lateral", 0.04), timepts=[0, 1], solver="dop853",
+                 rtol=1e-7)
