@@ -24,8 +24,10 @@ the same mean motion). ``filter="none"`` compares everything as it is.
 Transcription (:mod:`~.shooting`): the joint motion under the PD law (41) is
 known in closed form, the body states are integrated by RK4 between shooting
 nodes, one node per sample. IPOPT (through :func:`snakeocp.nlp.solve_nlp`, with
-:data:`FIT_OPTIONS`) solves the NLP with exact first and second derivatives
-from CasADi.
+:data:`FIT_OPTIONS`) solves the NLP with exact first and second derivatives:
+the constraint Jacobian and the Hessian of the Lagrangian are assembled from
+one interval's and one sample's derivatives, compiled
+(:mod:`~.derivatives`), the same matrices as CasADi's AD on the whole graph.
 
 Failure. A fit that does not converge raises
 :class:`~snakeocp.status.SolveFailure` (``raise_on_failure=True``, the
@@ -49,6 +51,7 @@ from ..nlp import Kept, NlpOptions, NlpOutcome, solve_nlp
 from ..params import ControlOrientedParams
 from ..status import RAISE_ON_FAILURE, Status, check_result
 from .data import CalibrationData
+from .derivatives import ShootingDerivatives
 from .parameterisation import (AMPLITUDE_MAP_MODES, COEFFICIENTS, PAPER_AMPLITUDE_MAP,
                                Parameterisation, per_pattern)
 from .shooting import FILTERS, CalibrationProblem, FitWeights
@@ -277,7 +280,8 @@ def _solve(problem: CalibrationProblem, z0, w0, bound_factor: float, hessian: st
     b = problem.build()
     nz, nw = z0.size, w0.size
     xvar = ca.vertcat(b["z"], b["w"])
-    extra = {}
+    structured = ShootingDerivatives(problem, scale=0.5)     # f = cost / 2, below
+    extra = {"jac_g": structured.jac_g, "hess_lag": structured.hess_lag}
     if hessian == "gauss-newton":
         extra["hess_lag"] = _gauss_newton_hessian(b, xvar)
     bound = math.log(bound_factor)

@@ -167,8 +167,12 @@ class CalibrationProblem:
         """Names of the entries of ``z``."""
         return self.layout.names
 
-    def _run_arrays(self, run: GaitRun) -> _RunArrays:
-        """The grid, joint motion, reference and filters of one run (cached)."""
+    def run_arrays(self, run: GaitRun) -> _RunArrays:
+        """The grid, joint motion, reference and filters of one run (cached).
+
+        Args:
+            run: one of ``runs``.
+        """
         key = ("arrays", run.spec.name)
         if key not in self._built:
             self._built[key] = self._make_run_arrays(run)
@@ -205,13 +209,16 @@ class CalibrationProblem:
             A = (Av, Av, Af)
         return _RunArrays(t, h, ju.reshape(t.size - 1, -1).T, jn, Y, A)
 
-    def _local_functions(self, run: GaitRun):
+    def local_functions(self, run: GaitRun):
         """SX step and output Functions of the local copy ``zl`` of ``z``.
 
         Every shooting interval gets its own copy of ``z`` (tied to ``z`` by linear
         constraints) so that the Hessian of the Lagrangian is block diagonal: with
         one shared ``z`` every node would be coupled to every other and the
         Hessian's colouring would need as many directions as there are nodes.
+
+        Args:
+            run: one of ``runs`` (runs with equal ``layout.run_key`` share them).
         """
         key = ("local", self.layout.run_key(run))
         if key in self._built:
@@ -239,9 +246,9 @@ class CalibrationProblem:
         Wv = ca.DM(self.weights.vector())
         nodes, copies, cont, tie, resid, n_cols = [], [], [], [], [], 0
         for run in self.runs:
-            a = self._run_arrays(run)
+            a = self.run_arrays(run)
             K = a.t.size
-            fs, fy = self._local_functions(run)
+            fs, fy = self.local_functions(run)
             W = ca.MX.sym(f"S_{len(nodes)}", ns, K - 1)
             Zc = ca.MX.sym(f"Z_{len(nodes)}", nz, K - 1)
             X = ca.horzcat(ca.DM.zeros(ns, 1), W)
@@ -274,7 +281,7 @@ class CalibrationProblem:
         ns = step.size1_in(0)
         parts, ties = [], []
         for run in self.runs:
-            a = self._run_arrays(run)
+            a = self.run_arrays(run)
             p, k = self.layout.run_values(zval, run)
             S = np.array(step.mapaccum(a.t.size - 1)(np.zeros(ns), ca.DM(a.ju), k, a.h, p))
             parts.append(S.ravel(order="F"))
@@ -292,7 +299,7 @@ class CalibrationProblem:
         ns = _step_function(self.model, self.substeps).size1_in(0)
         out, off = [], 0
         for run in self.runs:
-            a = self._run_arrays(run)
+            a = self.run_arrays(run)
             K = a.t.size
             S = np.hstack([np.zeros((ns, 1)),
                            np.asarray(wval[off:off + ns * (K - 1)]).reshape(ns, K - 1,
