@@ -305,7 +305,10 @@ def test_path_following_uses_no_more_power_than_ilos(path_runs):
 @pytest.mark.xfail(strict=True, reason="measured (compiled): 0.184 m/s over the last 60 s "
                    "at 0.199 W; the plan's departures from the best gait, which the "
                    "control-oriented predictor rates faster, are slower on the plant")
-def test_economic_mpc_beats_the_best_sinusoidal_gait_under_the_budget():
+def test_acceleration_mpc_beats_the_best_sinusoidal_gait_under_the_budget():
+    """The acceleration-level variant does not meet issue 16's economic line; the
+    gait-parameter variant with the plant's modifiers does
+    (tests/test_mpc_gait.py::test_economic_mpc_beats_the_best_sinusoidal_gait_under_the_budget)."""
     from snakeocp.mpc import speed_scenario
 
     s = speed_scenario(t_final=180.0).summary()      # started from the best gait

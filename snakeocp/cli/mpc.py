@@ -40,6 +40,13 @@ def register(sub) -> None:
     p.add_argument("--objective", choices=["path", "speed"], default="path",
                    help="'path': cross-track and heading to the x axis; 'speed': maximise the "
                         "mean forward velocity under a mean power budget (default path)")
+    p.add_argument("--decision", choices=["acceleration", "gait"], default="acceleration",
+                   help="'acceleration': the plan's commanded joint accelerations at --rate; "
+                        "'gait': the gait parameters (alpha, omega, beta, offset) of "
+                        "lateral undulation, re-planned every 1/--rate s (default one "
+                        "update per 3 s) from the best sinusoidal gait, with the plant's "
+                        "measured velocity and power and its gradients as modifiers "
+                        "(speed objective, IPOPT; docs/mpc.md; default acceleration)")
     p.add_argument("--path", default="line", metavar="line|FILE.toml",
                    help="path objective: 'line' (the x axis, default) or a TOML file with "
                         "'waypoints = [[x, y], ...]' (and 'acceptance_radius'), followed "
@@ -110,6 +117,8 @@ def run(args) -> int:
     from ..params import paper_params
 
     _check(args)
+    if args.decision == "gait":
+        return _run_gait(args)
     path = Path.straight() if args.path == "line" else load_path(args.path)
     horizon = RAM2016_GAIT.period if args.horizon is None else args.horizon
     record_resolved(args, horizon=horizon)
@@ -148,6 +157,59 @@ def run(args) -> int:
              f"{out['steps']}; mean forward velocity (last 60 s) "
              f"{out['mean_forward_velocity_last_60s']:.4f} m/s, mean power "
              f"{out['mean_power_last_60s']:.4f} W")
+    return 0 if res.success else 1
+
+
+def _run_gait(args) -> int:
+    """``--decision gait``: the economic MPC over the gait parameters."""
+    from ..models import make_model
+    from ..mpc import BEST_SINUSOIDAL_GAIT, GaitMpcSettings, run_gait_mpc
+    from ..mpc.problem import SPEED_POWER_BUDGET
+    from ..params import paper_params
+
+    if args.objective != "speed":
+        raise ValueError("--decision gait needs --objective speed (the economic MPC), got "
+                         f"--objective {args.objective}")
+    if given(args, "nlp_solver") and args.nlp_solver != "ipopt":
+        raise ValueError("--decision gait solves its four-variable NLP with IPOPT; "
+                         f"--nlp-solver {args.nlp_solver} is for --decision acceleration")
+    if given(args, "path"):
+        raise ValueError("--path is for the path objective; --decision gait swims for speed")
+    interval = 1.0 / args.rate if given(args, "rate") else 3.0
+    horizon = 3.0 if args.horizon is None else args.horizon
+    budget = SPEED_POWER_BUDGET if args.power_budget is None else args.power_budget
+    record_resolved(args, horizon=horizon, rate=1.0 / interval, power_budget=budget,
+                    nlp_solver="ipopt", tol=1e-8)
+    settings = GaitMpcSettings(interval=interval, horizon=horizon, power_budget=budget)
+    current = tuple(float(c) for c in args.current)
+    pred, schedule = _predictor(args, current, BEST_SINUSOIDAL_GAIT)
+    plant = make_model(args.plant, _with_current(paper_params(args.plant, args.links), current),
+                       **PLANT_OPTIONS[args.plant])
+    info(f"mpc: gait parameters for speed on the {plant.name} plant, one update per "
+         f"{interval:.3g} s, horizon {horizon:.3g} s, current {current} m/s")
+    t0 = time.perf_counter()
+    res = run_gait_mpc(plant, pred, settings, t_final=args.t_final, gait=BEST_SINUSOIDAL_GAIT,
+                       plant_params=plant.default_params,
+                       predictor_params=pred.default_params,
+                       start_position=tuple(args.start_position),
+                       start_heading=math.radians(args.start_heading_deg),
+                       raise_on_failure=False)
+    _check_validity(plant, pred, res.trajectory, scheduled=schedule is not None)
+    out = res.summary()
+    out.update(plant=plant.name, objective="speed", decision="gait", nlp_solver="ipopt",
+               horizon=horizon, rate=1.0 / interval, current=list(current),
+               start_position=list(args.start_position),
+               start_heading_deg=args.start_heading_deg, settings=settings.to_dict(),
+               final_gait=res.info["gait_parameters"][-1], wall_time=time.perf_counter() - t0)
+    if schedule is not None:
+        out["schedule"] = schedule
+    write_run_result(res, out, args.out)
+    if args.json:
+        emit_json(out)
+    else:
+        info(f"mean forward velocity (last 60 s) {out['mean_forward_velocity_last_60s']:.4f} "
+             f"m/s, mean power {out['mean_power_last_60s']:.4f} W; failures "
+             f"{out['failures']} of {out['steps']}")
     return 0 if res.success else 1
 
 

@@ -6,7 +6,10 @@
 * :mod:`~snakeocp.mpc.solvers`: fatrop, IPOPT and the real-time iteration, on
   compiled, cached code;
 * :mod:`~snakeocp.mpc.estimate`: the plant's state in the prediction's coordinates;
-* :mod:`~snakeocp.mpc.loop`: the receding-horizon loop (:func:`run_mpc`).
+* :mod:`~snakeocp.mpc.loop`: the receding-horizon loop (:func:`run_mpc`);
+* :mod:`~snakeocp.mpc.gait_prediction`, :mod:`~snakeocp.mpc.gait_loop`: the
+  economic variant over the gait parameters with the plant's modifiers
+  (:func:`run_gait_mpc`).
 
 See docs/mpc.md.
 """
@@ -14,6 +17,8 @@ See docs/mpc.md.
 from .compare import (BEST_SINUSOIDAL_GAIT, ilos_scenario, mpc_models, path_scenario,
                       speed_scenario)
 from .estimate import command_map, state_map
+from .gait_loop import gait_of, plant_gait_gradient, plant_gait_response, run_gait_mpc
+from .gait_prediction import GaitMpcSettings, gait_nlp, gait_parameter_layout, gait_prediction
 from .loop import RAM2016_GAIT, MpcError, MpcResult, initial_plan, plant_step_integrator, run_mpc
 from .power import PowerMap, power_map
 from .problem import NLP_SOLVERS, OBJECTIVES, MpcLimits, MpcSettings, MpcWeights
@@ -28,4 +33,6 @@ __all__ = ["MpcSettings", "MpcLimits", "MpcWeights", "OBJECTIVES", "NLP_SOLVERS"
            "MpcResult", "MpcError", "initial_plan", "plant_step_integrator", "RAM2016_GAIT",
            "power_map", "PowerMap",
            "mpc_models", "path_scenario", "ilos_scenario", "speed_scenario",
-           "BEST_SINUSOIDAL_GAIT"]
+           "BEST_SINUSOIDAL_GAIT",
+           "GaitMpcSettings", "gait_prediction", "gait_nlp", "gait_parameter_layout",
+           "run_gait_mpc", "plant_gait_response", "plant_gait_gradient", "gait_of"]

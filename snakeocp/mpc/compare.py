@@ -11,6 +11,8 @@ from ..gaits import Gait
 
 from ..models import make_model
 from ..params import paper_params
+from .gait_loop import run_gait_mpc
+from .gait_prediction import GaitMpcSettings
 from .loop import MpcResult, run_mpc
 from .problem import MpcSettings
 
@@ -86,21 +88,30 @@ def ilos_scenario(*, plant: str = "complex", t_final: float = 300.0, current=CUR
             "t": res.t, "period_mean_cross_track": res.period_mean_cross_track}
 
 
-def speed_scenario(settings: MpcSettings | None = None, *, plant: str = "complex",
-                   t_final: float = 180.0, **kwargs) -> MpcResult:
+def speed_scenario(settings: MpcSettings | GaitMpcSettings | None = None, *,
+                   plant: str = "complex", t_final: float = 180.0,
+                   decision: str = "acceleration", **kwargs) -> MpcResult:
     """Economic MPC (speed objective) in still water from the RAM 2016 start,
     keeping the shape of (and started from) :data:`BEST_SINUSOIDAL_GAIT` unless
     ``gait`` is given.
 
     Args:
         settings: the controller (default: the speed objective, 0.195 W, the
-            real-time iteration).
+            real-time iteration; with ``decision="gait"``, :class:`GaitMpcSettings`).
         plant: the plant's model name.
         t_final: run length [s].
-        **kwargs: passed to :func:`run_mpc`.
+        decision: ``"acceleration"`` (the plan's joint accelerations, :func:`run_mpc`)
+            or ``"gait"`` (the gait parameters with the plant's modifiers,
+            :func:`~snakeocp.mpc.run_gait_mpc`).
+        **kwargs: passed to :func:`run_mpc` or :func:`~snakeocp.mpc.run_gait_mpc`.
     """
     kwargs.setdefault("gait", BEST_SINUSOIDAL_GAIT)
     model, pred = mpc_models(plant, (0.0, 0.0))
+    if decision == "gait":
+        return run_gait_mpc(model, pred, settings or GaitMpcSettings(), t_final=t_final,
+                            raise_on_failure=False, **kwargs)
+    if decision != "acceleration":
+        raise ValueError(f"decision must be 'acceleration' or 'gait', got {decision!r}")
     return run_mpc(model, pred, settings or MpcSettings(objective="speed", nlp_solver="rti"),
                    t_final=t_final,
                    raise_on_failure=False, **kwargs)

@@ -20,14 +20,17 @@ class MpcResult:
 
     Attributes:
         trajectory: the plant's trajectory (``samples`` points per control step).
-        settings: the controller's settings.
+        settings: the controller's settings (:class:`MpcSettings`, or
+            :class:`~snakeocp.mpc.GaitMpcSettings` for the gait-parameter variant).
         step_times: control instants [s], (M,).
         solve_times: wall-clock time of each solve [s], (M,).
         cpu_times: process CPU time of each solve [s], (M,).
         iterations: solver iterations per step, (M,).
         solved: whether each step's solve succeeded, (M,) (False: the shifted
             plan was applied).
-        commands: the applied commanded joint accelerations, plant unit, (M, N-1).
+        commands: the applied commanded joint accelerations, plant unit, (M, N-1);
+            for the gait-parameter variant the gait ``[alpha, omega, beta, phi_0]``
+            (revolute-equivalent) set at each update, (M, 4).
         cross_track_error: signed distance of the CM to the path [m] (path
             objective; zeros otherwise), at the trajectory's samples.
         period: the gait period [s] used for period means.
