@@ -178,9 +178,11 @@ def _run_gait(args) -> int:
     interval = 1.0 / args.rate if given(args, "rate") else 3.0
     horizon = 3.0 if args.horizon is None else args.horizon
     budget = SPEED_POWER_BUDGET if args.power_budget is None else args.power_budget
+    tol = args.tol if given(args, "tol") else 1e-8
     record_resolved(args, horizon=horizon, rate=1.0 / interval, power_budget=budget,
-                    nlp_solver="ipopt", tol=1e-8)
-    settings = GaitMpcSettings(interval=interval, horizon=horizon, power_budget=budget)
+                    nlp_solver="ipopt", tol=tol)
+    settings = GaitMpcSettings(interval=interval, horizon=horizon, power_budget=budget,
+                               tol=tol)
     current = tuple(float(c) for c in args.current)
     pred, schedule = _predictor(args, current, BEST_SINUSOIDAL_GAIT)
     plant = make_model(args.plant, _with_current(paper_params(args.plant, args.links), current),
