@@ -126,3 +126,66 @@ def test_ctrl_c_while_generating_keeps_the_finished_runs(tmp_path, capsys, monke
     assert len(kept.runs) == 1 and kept.runs[0].spec == first.runs[0].spec
     np.testing.assert_array_equal(kept.runs[0].heading, first.runs[0].heading)
     np.testing.assert_array_equal(kept.runs[0].cm_position, first.runs[0].cm_position)
+
+
+class _ScheduleStandIn:
+    """Stands in for the minutes of the gait-schedule fit: records its arguments."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, train, heldout, n_links, progress=None):
+        self.calls.append((len(train), len(heldout), n_links))
+        raise SystemExit(0)
+
+
+def test_the_default_fit_is_the_gait_schedule(tmp_path, capsys, monkeypatch):
+    """Plain ``snakeocp calibrate`` runs the gait schedule with its design's defaults
+    (32 Sobol gaits and 8 corners per pattern, 16 held out); --schedule is the same."""
+    import snakeocp.calibration.schedule_fit as schedule_fit
+
+    stand_in = _ScheduleStandIn()
+    monkeypatch.setattr(schedule_fit, "calibrate_schedule", stand_in)
+    for argv in (["calibrate"], ["calibrate", "--schedule"],
+                 ["calibrate", "--train-sobol", "8", "--heldout-interior", "1"]):
+        with pytest.raises(SystemExit):
+            main(argv + ["--json"])
+    assert stand_in.calls == [(80, 16, 10), (80, 16, 10), (32, 14, 10)]
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["--free", "c_t"], "--free"), (["--max-iter", "5"], "--max-iter"),
+    (["--verbose"], "--verbose"), (["--schedule", "--gait-set", "small"], "--gait-set"),
+    (["--gait-set", "small", "--train-sobol", "4"], "--train-sobol"),
+    (["--constant", "--heldout-seed", "3"], "--heldout-seed"),
+    (["--data", "d.nc", "--train-seed", "1"], "--train-seed")])
+def test_options_of_the_other_fit_are_refused(argv, named, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["calibrate", *argv, "--out", "c.toml", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert named in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_gait_set_or_data_select_the_constant_fit_and_its_settings_rerun(
+        datafile, tmp_path, capsys):
+    """--data (or --gait-set) means the constant fit, with its defaults recorded in the
+    settings file and the schedule's options left unset; the file reruns the same fit."""
+    _, path = datafile
+    out = tmp_path / "fit.toml"
+    rc = main(["calibrate", "--data", str(path), "--out", str(out), "--json",
+               "--no-identifiability", "--max-iter", "100"])
+    first = json.loads(capsys.readouterr().out)
+    assert rc in (0, 1) and "coefficients" in first
+    written = out if first["success"] else tmp_path / "fit.partial.toml"
+    settings = written.with_name(written.name + ".settings.toml").read_text()
+    for line in ('gait-set = "default"', "samples-per-period = 16", 'filter = "heading"',
+                 "substeps = 2", "bound-factor = 30.0", 'free = "c_t,c_n,mu_n,lambda_1,'
+                 'lambda_2"', "# train-sobol = (unset)", "# heldout-seed = (unset)"):
+        assert line in settings, line
+    again = tmp_path / "again.toml"
+    rc = main(["calibrate", "--config", str(written) + ".settings.toml", "--out", str(again)])
+    capsys.readouterr()
+    assert rc in (0, 1)
+    assert (again if first["success"] else tmp_path / "again.partial.toml").read_text() \
+        == written.read_text()

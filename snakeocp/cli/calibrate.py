@@ -25,81 +25,177 @@ OUTPUTS = {"out": Output((".toml", ".json")),
            "data": Output((".nc",), kind="input-or-output")}
 
 
+#: the constant fit's options and their defaults (None on the parser, so that a
+#: gait-schedule run leaves them unset in its settings file; resolved by
+#: :func:`resolve_fit`); the flags among them select nothing while they are off
+CONSTANT_DEFAULTS = {"gait_set": "default", "samples_per_period": 16, "data": None,
+                     "free": None, "fix": [], "amplitude_map": "shared",
+                     "amplitude_map_start": None, "amplitude_power": False,
+                     "start_factor": 1.0, "filter": "heading", "substeps": 2,
+                     "max_iter": 200, "hessian": "exact", "bound_factor": 30.0,
+                     "no_identifiability": False, "verbose": False}
+#: the constant-fit options that choose its data, and so the constant fit itself
+SELECTS_CONSTANT = ("gait_set", "data")
+#: the gait schedule's options and their defaults (None on the parser)
+SCHEDULE_DEFAULTS = {"train_sobol": 32, "train_seed": 0, "heldout_seed": 12,
+                     "heldout_interior": 2}
+
+
 def register(sub) -> None:
     """Add this command's parser to the ``snakeocp`` sub-commands.
 
     Args:
         sub: the sub-parsers object of the main parser (``add_subparsers()``).
     """
-    from ..calibration import AMPLITUDE_MAP_MODES, DEFAULT_FREE, FILTERS, GAIT_SETS
-
     p = sub.add_parser(
         "calibrate", help="fit the control-oriented coefficients to complex-model runs",
-        description="Fit c_t, c_n, mu_n, lambda_1..3 (and the amplitude map from the complex "
-                    "model's joint angles to the control-oriented joint displacements) by "
-                    "multiple shooting with IPOPT.")
-    p.add_argument("--gait-set", choices=sorted(GAIT_SETS), default="default",
-                   help="the gaits to generate (ignored with an existing --data file)")
+        description="Fit the control-oriented model to complex-model runs. By default a gait "
+                    "schedule: c_t, c_n, mu_n, lambda_1..3, the amplitude map (complex-model "
+                    "joint angle to control-oriented joint displacement) and a power factor "
+                    "as smooth functions of the gait over the envelope, validated on held-out "
+                    "gaits (the recommended calibration; --out fitted.toml writes the file "
+                    "that --params reads). --constant fits one set of constants instead, by "
+                    "multiple shooting with IPOPT (for comparison).")
     p.add_argument("--links", type=int, default=10, help="number of links N (default 10)")
-    p.add_argument("--samples-per-period", type=int, default=16,
-                   help="samples per gait period of the data grid (default 16)")
-    p.add_argument("--data", metavar="FILE.nc",
-                   help="calibration data: read it if it exists, else generate and save it")
-    p.add_argument("--free", default=",".join(DEFAULT_FREE),
-                   help="comma-separated coefficients to fit (default all but lambda_3: "
-                        "eq. (40f) fixes only lambda_1/(1+lambda_3) and lambda_2/(1+lambda_3))")
-    p.add_argument("--fix", action="append", type=_fixed, default=[], metavar="NAME=VALUE",
-                   help="fix a coefficient to VALUE (> 0); repeatable")
-    p.add_argument("--amplitude-map", choices=AMPLITUDE_MAP_MODES, default="shared",
-                   help="fit one map for all gaits (default), one per pattern, or keep it fixed")
-    p.add_argument("--amplitude-map-start", type=float,
-                   help="start (or fixed) amplitude map [m/rad] (default 0.043 m / 13.9 deg)")
-    p.add_argument("--amplitude-power", action="store_true",
-                   help="also fit an exponent gamma: "
-                        "amplitude = k alpha_ref (alpha/alpha_ref)^gamma, "
-                        "alpha_ref = 13.9 deg (default: linear map, gamma = 1)")
-    p.add_argument("--start-factor", type=float, default=1.0,
-                   help="start every free coefficient at this multiple of the paper's value")
-    p.add_argument("--filter", choices=FILTERS, default="heading",
-                   help="compare period-mean orientation (default), period means of every "
-                        "channel, or everything as it is")
-    p.add_argument("--substeps", type=int, default=2, help="RK4 steps per sample (default 2)")
-    p.add_argument("--max-iter", type=int, default=200, help="IPOPT iteration limit")
-    p.add_argument("--hessian", choices=["exact", "gauss-newton"], default="exact")
-    p.add_argument("--bound-factor", type=float, default=30.0,
-                   help="keep each fitted value within this factor of the paper's (default 30)")
-    p.add_argument("--out", metavar="FILE", help="write the fitted coefficients (.toml or .json)")
-    p.add_argument("--no-identifiability", action="store_true",
-                   help="skip the sensitivity analysis")
-    p.add_argument("--verbose", action="store_true", help="show IPOPT's log (stderr is kept "
-                   "clean of it with --json)")
-    g = p.add_argument_group(
-        "gait schedule", "--schedule fits coefficients and the amplitude map that depend on the "
-        "gait (pattern, alpha, omega, beta) over the envelope (lateral alpha 8-30 deg, eel 8-40 "
-        "deg, omega 60-180 deg/s, beta 20-60 deg, N = 10, kp = 200, kd = 50), in two stages "
-        "(per-gait fits, then a log-polynomial regression), and validates it on an independent "
-        "held-out design; --out writes the schedule, envelope, design and validation")
-    g.add_argument("--schedule", action="store_true",
-                   help="fit a gait schedule instead of one set of constants")
-    g.add_argument("--train-sobol", type=int, default=32,
-                   help="scrambled Sobol training gaits per pattern (a power of 2; the 8 "
-                        "corners of the envelope are added; default 32)")
-    g.add_argument("--train-seed", type=int, default=0, help="seed of the training design")
-    g.add_argument("--heldout-seed", type=int, default=12, help="seed of the held-out design")
-    g.add_argument("--heldout-interior", type=int, default=2,
-                   help="Latin-hypercube held-out gaits per pattern besides the 6 edge "
-                        "midpoints (default 2)")
+    p.add_argument("--out", metavar="FILE", help="write the fitted schedule or coefficients "
+                   "(.toml or .json)")
+    kind = p.add_mutually_exclusive_group()
+    kind.add_argument("--schedule", action="store_true",
+                      help="fit the gait schedule (the default; kept for older command lines)")
+    kind.add_argument("--constant", action="store_true",
+                      help="fit one set of constant coefficients instead of the gait schedule "
+                           "(--gait-set or --data select it too)")
+    _schedule_arguments(p)
+    _constant_arguments(p)
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
+def _schedule_arguments(p) -> None:
+    """The gait schedule's options (defaults in :data:`SCHEDULE_DEFAULTS`)."""
+    g = p.add_argument_group(
+        "gait schedule (the default)", "fits coefficients, the amplitude map and a power factor "
+        "that depend on the gait (pattern, alpha, omega, beta) over the envelope (lateral alpha "
+        "8-30 deg, eel 8-40 deg, omega 60-180 deg/s, beta 20-60 deg, N = 10, kp = 200, kd = "
+        "50), in two stages (per-gait fits, then a log-polynomial regression), and validates "
+        "it on an independent held-out design; --out writes the schedule, envelope, design "
+        "and validation")
+    g.add_argument("--train-sobol", type=int,
+                   help="scrambled Sobol training gaits per pattern (a power of 2; the 8 "
+                        "corners of the envelope are added; default 32)")
+    g.add_argument("--train-seed", type=int, help="seed of the training design (default 0)")
+    g.add_argument("--heldout-seed", type=int,
+                   help="seed of the held-out design (default 12)")
+    g.add_argument("--heldout-interior", type=int,
+                   help="Latin-hypercube held-out gaits per pattern besides the 6 edge "
+                        "midpoints (default 2)")
+
+
+def _constant_arguments(p) -> None:
+    """The constant fit's options (defaults in :data:`CONSTANT_DEFAULTS`)."""
+    from ..calibration import AMPLITUDE_MAP_MODES, DEFAULT_FREE, FILTERS, GAIT_SETS
+
+    c = p.add_argument_group(
+        "constant fit (--constant)", "fits c_t, c_n, mu_n, lambda_1..3 and the amplitude map as "
+        "constants by multiple shooting with IPOPT; --gait-set and --data select this fit, "
+        "the other options here need one of them or --constant")
+    c.add_argument("--gait-set", choices=sorted(GAIT_SETS),
+                   help="the gaits to generate (default 'default'; ignored with an existing "
+                        "--data file)")
+    c.add_argument("--samples-per-period", type=int,
+                   help="samples per gait period of the data grid (default 16)")
+    c.add_argument("--data", metavar="FILE.nc",
+                   help="calibration data: read it if it exists, else generate and save it")
+    c.add_argument("--free",
+                   help="comma-separated coefficients to fit (default "
+                        f"{','.join(DEFAULT_FREE)}, all but lambda_3: eq. (40f) fixes only "
+                        "lambda_1/(1+lambda_3) and lambda_2/(1+lambda_3))")
+    c.add_argument("--fix", action="append", type=_fixed, default=[], metavar="NAME=VALUE",
+                   help="fix a coefficient to VALUE (> 0); repeatable")
+    c.add_argument("--amplitude-map", choices=AMPLITUDE_MAP_MODES,
+                   help="fit one map for all gaits (default 'shared'), one per pattern, or "
+                        "keep it fixed")
+    c.add_argument("--amplitude-map-start", type=float,
+                   help="start (or fixed) amplitude map [m/rad] (default 0.043 m / 13.9 deg)")
+    c.add_argument("--amplitude-power", action="store_true",
+                   help="also fit an exponent gamma: "
+                        "amplitude = k alpha_ref (alpha/alpha_ref)^gamma, "
+                        "alpha_ref = 13.9 deg (default: linear map, gamma = 1)")
+    c.add_argument("--start-factor", type=float,
+                   help="start every free coefficient at this multiple of the paper's value "
+                        "(default 1)")
+    c.add_argument("--filter", choices=FILTERS,
+                   help="compare period-mean orientation (default 'heading'), period means "
+                        "of every channel, or everything as it is")
+    c.add_argument("--substeps", type=int, help="RK4 steps per sample (default 2)")
+    c.add_argument("--max-iter", type=int, help="IPOPT iteration limit (default 200)")
+    c.add_argument("--hessian", choices=["exact", "gauss-newton"],
+                   help="IPOPT's Hessian (default 'exact')")
+    c.add_argument("--bound-factor", type=float,
+                   help="keep each fitted value within this factor of the paper's (default 30)")
+    c.add_argument("--no-identifiability", action="store_true",
+                   help="skip the sensitivity analysis")
+    c.add_argument("--verbose", action="store_true", help="show IPOPT's log (stderr is kept "
+                   "clean of it with --json)")
+
+
+def _option_set(args, dest: str) -> bool:
+    """Whether option ``dest`` holds a value (a flag: on; a list: not empty)."""
+    v = getattr(args, dest, None)
+    return not (v is None or v is False or (isinstance(v, list) and not v))
+
+
+def resolve_fit(args) -> str:
+    """``"constant"`` or ``"schedule"``: the fit the options ask for, with the other
+    fit's options refused (ValueError naming them) and the chosen fit's defaults
+    filled in and recorded for the settings file.
+
+    ``--constant``, ``--gait-set`` or ``--data`` select the constant fit; its other
+    options need one of them; the schedule's options and ``--schedule`` refuse the
+    constant fit's.
+
+    Args:
+        args: the parsed command line (updated in place).
+    """
+    constant_opts = [d for d in CONSTANT_DEFAULTS if _option_set(args, d)]
+    schedule_opts = [d for d in SCHEDULE_DEFAULTS if _option_set(args, d)]
+    flag = lambda d: "--" + d.replace("_", "-")                      # noqa: E731
+    if args.schedule and args.constant:
+        raise ValueError("--schedule and --constant exclude each other")
+    selectors = [d for d in constant_opts if d in SELECTS_CONSTANT]
+    if args.schedule and constant_opts:
+        raise ValueError(f"{flag(constant_opts[0])} is an option of the constant fit "
+                         "(--constant), not of the gait schedule (--schedule)")
+    constant = bool(args.constant or selectors)
+    if constant and schedule_opts:
+        why = "--constant" if args.constant else flag(selectors[0])
+        raise ValueError(f"{flag(schedule_opts[0])} is an option of the gait schedule, but "
+                         f"{why} selects the constant fit")
+    if not constant and constant_opts:
+        raise ValueError(f"{flag(constant_opts[0])} is an option of the constant fit: add "
+                         "--constant (or --gait-set / --data); the default is the gait "
+                         "schedule, which has no such option")
+    from ..calibration import DEFAULT_FREE
+
+    defaults = dict(CONSTANT_DEFAULTS, free=",".join(DEFAULT_FREE)) if constant \
+        else SCHEDULE_DEFAULTS
+    unset = {d: v for d, v in defaults.items() if getattr(args, d, None) is None}
+    for d, v in unset.items():
+        setattr(args, d, v)
+    record_resolved(args, **unset)
+    if constant and not args.constant:
+        info(f"calibrate: {flag(selectors[0])} selects the constant fit (--constant)")
+    return "constant" if constant else "schedule"
+
+
 def run(args) -> int:
-    """Generate or read the data, fit, report; 0 when the fit converged, else 1.
+    """The gait schedule (:func:`run_schedule`) or the constant fit: generate or read
+    the data, fit, report; 0 when the fit converged, else 1.
 
     Args:
         args: the parsed command line.
     """
-    if args.schedule:
+    if resolve_fit(args) == "schedule":
         return run_schedule(args)
     from ..calibration import check_coefficients, fit
     from ..calibration.report import calibration_report
@@ -273,7 +369,7 @@ def _check_validity(result, data) -> None:
 
 
 def run_schedule(args) -> int:
-    """``snakeocp calibrate --schedule``: fit, validate, write the schedule file.
+    """``snakeocp calibrate`` (the gait schedule): fit, validate, write the schedule file.
 
     Args:
         args: the parsed command line.
