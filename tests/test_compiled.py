@@ -277,23 +277,32 @@ def test_compiled_integrator_is_bit_identical_to_the_vm_and_loads_from_the_cache
     assert "integrator" in kinds and all(r["valid"] for r in compiled.cache_info()["functions"])
 
 
-def test_compiled_monodromy_agrees_with_the_vm(cache, monkeypatch):
-    """The period map's forward sensitivities run on the compiled DAE (its
-    Jacobian from the library): same orbit and Floquet moduli as the VM's own
-    derivatives, to far below the shooting tolerance (control-oriented, N = 4)."""
-    from snakeocp.analysis import find_periodic_orbit
+@pytest.mark.parametrize("path", ["reduced", "adjoint"])
+def test_compiled_monodromy_agrees_with_the_vm(cache, monkeypatch, path):
+    """The period map runs on the compiled DAE and its monodromy comes compiled
+    too: from the reduced closed loop's variational equations (the default for
+    this model) or from adjoint sensitivities on the compiled DAE (its Jacobian
+    from the library; what the complex model uses). Same orbit and Floquet
+    moduli as the VM's forward sensitivities, to far below the shooting
+    tolerance (control-oriented, N = 4)."""
+    from snakeocp.analysis import find_periodic_orbit, reduced_monodromy
     from snakeocp.gaits import Gait, JointPD
     from snakeocp.models import make_model
     from snakeocp.params import paper_params
 
     monkeypatch.setenv("SNAKEOCP_COMPILE_EAGER", "1")
+    if path == "adjoint":
+        monkeypatch.setattr(reduced_monodromy, "applies", lambda model, kind: False)
     gait = Gait("lateral", amplitude=0.04, frequency=2.0, phase_shift=0.7)
 
     def orbit():
         compiled.REPORTS.clear()
         model = make_model("control-oriented", paper_params("control-oriented", 4))
         o = find_periodic_orbit(model, gait, JointPD(), tol=1e-9, integrator_tol=1e-10)
-        return o, {r.action for r in compiled.REPORTS if r.name.endswith("_acceleration")}
+        reduced = any("reduced_monodromy" in r.name for r in compiled.REPORTS)
+        assert reduced == (path == "reduced" and compiled.enabled())
+        return o, {r.action for r in compiled.REPORTS
+                   if r.name.endswith("_acceleration") or "reduced_monodromy" in r.name}
 
     compiled.set_enabled(False)
     vm, _ = orbit()

@@ -16,7 +16,10 @@ possibly turns by a heading change. The orbit is found on the reduced state
 A full state is ``x = g(psi, p) . lift(r)``; in the coordinates ``(r, psi, p)``
 the period map is ``r' = P(r)``, ``psi' = psi + dpsi(r)``,
 ``p' = p + R(psi) dp(r)``. Its Jacobian (the monodromy matrix) is computed
-from the integrator's forward sensitivities; it is block lower triangular, so
+from the integrator's forward sensitivities (compiled: adjoint ones, or, for a
+model whose joints are state entries under the acceleration PD, the reduced
+closed loop's variational equations, :mod:`.reduced_monodromy`); it is block
+lower triangular, so
 its eigenvalues (Floquet multipliers) are those of ``dP/dr`` plus three
 *trivial* multipliers equal to one, from heading, p_x and p_y.
 
@@ -35,6 +38,7 @@ from .. import compiled
 from ..gaits import N_GAIT_PARAMS, Gait, JointPD, gait_parameter_vector
 from ..models.base import Model
 from ..closedloop import integrator_inputs, segment_integrator
+from . import reduced_monodromy
 from .floquet import floquet_multipliers
 from .linearise import finite_difference_jacobian
 from ..simulate import simulate
@@ -128,6 +132,9 @@ def _build_period_functions(model: Model, kind: str, tol: float):
     ask for the derivative of its Jacobian-vector product. On CasADi's virtual
     machine (compilation off, a first request, a build that fails) the forward
     sensitivities as before."""
+    if compiled.enabled() and reduced_monodromy.applies(model, kind):
+        F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000)
+        return _reduced_period_functions(model, kind, tol, F)
     if compiled.enabled():
         try:
             F = segment_integrator(model, kind, "idas", (1.0,), tol, tol, 200000)
@@ -139,7 +146,28 @@ def _build_period_functions(model: Model, kind: str, tol: float):
     return _period_functions_of(model, F)
 
 
-def _period_functions_of(model: Model, F: ca.Function, adjoint: bool = False) -> dict:
+def _reduced_period_functions(model: Model, kind: str, tol: float, F: ca.Function) -> dict:
+    """The period map on IDAS, its monodromy from the reduced closed loop's compiled
+    variational equations (:mod:`.reduced_monodromy`). Where the reduced loop's
+    period map strays from IDAS's by more than ``1e-8 (1 + |y(T)|)`` (its fixed
+    mesh too coarse for the gait) the monodromy comes from IDAS's sensitivities."""
+    fmap = _period_functions_of(model, F, jacobian=False)["map"]
+
+    def jac(y, P, z0):
+        yT = _numeric(fmap(y, P, z0))
+        yT_reduced, J = reduced_monodromy.period_map_and_monodromy(model, y, P)
+        if np.max(np.abs(yT_reduced - yT)) <= 1e-8 * (1.0 + np.max(np.abs(yT))):
+            return yT, J
+        exact = model.cached(("period_map_sensitivities", kind, tol), lambda: (
+            _period_functions_of(model, segment_integrator(
+                model, kind, "idas", (1.0,), tol, tol, 200000, differentiable=True))))
+        return exact["jac"](y, P, z0)
+
+    return {"map": fmap, "jac": jac}
+
+
+def _period_functions_of(model: Model, F: ca.Function, adjoint: bool = False,
+                         jacobian: bool = True) -> dict:
     ng = N_GAIT_PARAMS + model.n_links - 1
 
     n_r = model.n_reduced
@@ -152,6 +180,8 @@ def _period_functions_of(model: Model, F: ca.Function, adjoint: bool = False) ->
     rT, psiT, posT = model.reduce(xf)
     yT = ca.vertcat(rT, psiT, posT)
     fmap = ca.Function("period_map", [y, Pm, z0], [yT], ["y", "P", "z0"], ["yT"])
+    if not jacobian:
+        return {"map": fmap}
     if adjoint:                     # reverse mode: one adjoint sweep per row of J
         rev = ca.Function("period_map_rev", [y, Pm, z0], [yT], ["y", "P", "z0"], ["yT"],
                           {"ad_weight": 1.0, "ad_weight_sp": 1.0})
@@ -169,7 +199,8 @@ def period_map(model: Model, gait: Gait, controller: JointPD, y, params=None, *,
     """One period of the closed loop in the coordinates ``y = [r; psi; p_x; p_y]``.
 
     Returns ``y(T)`` and, with ``jacobian=True``, also the monodromy matrix
-    ``d y(T) / d y(0)`` from IDAS forward sensitivities.
+    ``d y(T) / d y(0)`` from IDAS forward sensitivities (compiled: see the
+    module docstring).
 
     Args:
         model, gait, controller: the closed loop (the gait's offset constant).
