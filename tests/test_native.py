@@ -1,6 +1,7 @@
-"""The compiled DOP853 integrator (snakeocp.compiled.native): its order and dense
-output against exact solutions, step rejection, NaN and work-limit failures in
-words, resumed calls, and the closed loop against IDAS on a small model."""
+"""The compiled DOP853 integrator (snakeocp.compiled.native): its order and its
+samples at the stability limit against exact solutions, step rejection, NaN and
+work-limit failures in words, resumed calls, and the closed loop against IDAS on
+a small model."""
 
 import casadi as ca
 import numpy as np
@@ -39,24 +40,44 @@ def _exact(t, w, z):
                      -e * (w ** 2 / wd) * np.sin(wd * t)], axis=1)
 
 
-def test_dense_output_and_order_against_the_exact_solution(cache):
-    """Output times inside the steps (200 per unit time, a few per step) are as
-    accurate as the step ends, and the error falls with the tolerance as an
-    8th-order method's does (about tol^(8/9) per step size), with fewer than
-    twice the evaluations per decade."""
+def test_order_against_the_exact_solution(cache):
+    """The error falls with the tolerance as an 8th-order method's does (about
+    tol^(8/9) per step size), with fewer than 2.5 times the evaluations per two
+    decades; a sparse output grid does not force small steps."""
     f, w, z = _oscillator(), 7.0, 0.05
-    grid = np.linspace(0.005, 3.0, 600)
+    grid = np.linspace(0.3, 3.0, 10)
     errors, evals = [], []
     for tol in (1e-6, 1e-8, 1e-10):
         F = native.ode_integrator("osc", f, grid, tol, tol, 10000)
         xs, error, stats = F.run([1.0, 0.0], [w, z])
-        assert error is None and xs.shape == (600, 2)
-        assert stats["n_steps"] < 600 / 2        # several outputs inside each step
+        assert error is None and xs.shape == (10, 2)
         errors.append(np.max(np.abs(xs - _exact(grid, w, z))))
         evals.append(stats["n_fev"])
     assert errors[0] < 1e-4 and errors[2] < 1e-8
     assert errors[1] < errors[0] / 30 and errors[2] < errors[1] / 30
     assert evals[1] < 2.5 * evals[0] and evals[2] < 2.5 * evals[1]
+    assert stats["n_steps"] > 3 * grid.size         # several steps per output interval
+
+
+def test_samples_at_the_stability_limit_are_as_accurate_as_the_steps(cache):
+    """A joint under the PD (41), k_p = 200, k_d = 50 (poles -4.4, -45.6 1/s),
+    tracking sin t from on the reference, rtol = atol = 1e-5: the steps sit at
+    DOP853's stability limit (several per output interval, some rejected), where
+    its interpolant misses the joint velocity by 1.2e-3 (scipy's DOP853 with
+    t_eval on this very problem). Every sample here is a step end: within 3e-5
+    of sin t, cos t on a 0.4 s grid, and within 1e-6 on Fig. 5's 0.05 s grid."""
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("p", 2)
+    r, rd, rdd = ca.sin(t), ca.cos(t), -ca.sin(t)
+    f = ca.Function("pd_test", [t, x, p], [ca.vertcat(x[1], rdd + p[1] * (rd - x[1])
+                                                      + p[0] * (r - x[0]))])
+    for spacing, n_min, bound in ((0.4, 4, 3e-5), (0.05, 1, 1e-6)):
+        grid = np.arange(1, int(round(40 / spacing)) + 1) * spacing
+        xs, error, stats = native.ode_integrator("pd", f, grid, 1e-5, 1e-5, 10000).run(
+            [0.0, 1.0], [200.0, 50.0])
+        assert error is None and stats["n_steps"] >= n_min * grid.size
+        exact = np.stack([np.sin(grid), np.cos(grid)], axis=1)
+        assert np.max(np.abs(xs - exact)) < bound
+    assert stats["n_steps"] < 1.2 * grid.size       # on the 0.05 s grid: one step each
 
 
 def test_a_too_long_first_try_is_rejected_and_the_result_still_accurate(cache):

@@ -9,8 +9,7 @@ machine, no timers around each call, no linear algebra.
 
 The method is DOP853 (Dormand and Prince's pair of orders 8 and 5(3), Hairer's
 error estimator and step size control, coefficients in
-:mod:`snakeocp.compiled.dop853_tableau`), with its 7th-order dense output onto
-the output grid:
+:mod:`snakeocp.compiled.dop853_tableau`):
 
 * a step is accepted when the scaled error norm ``err`` is at most 1, with
   ``sc_i = atol + rtol * max(|x_i|, |x_new_i|)`` and
@@ -19,8 +18,14 @@ the output grid:
 * the next step is ``h * min(6, max(1/3, 0.9 err^(-1/8)))``, not larger than
   the last after a rejection; the first step is Hairer's estimate from
   ``f(t0, x0)`` and one Euler step;
-* an output time inside a step is interpolated (three more evaluations of
-  ``f`` for that step); the end of the run is a step end;
+* every output time is a step end (the step before it is shortened, or the
+  last two share the gap): no sample is interpolated. DOP853's 7th-order dense
+  output was tried and left out: the PD closed loops run at the method's
+  stability limit (joint error poles near -45.6 1/s), where the interpolant
+  misses the stiff joint velocities. On Fig. 5 (control-oriented, rtol = atol =
+  1e-5) the samples between step ends were off by up to 5.9e-4 (scipy's DOP853
+  with ``t_eval``: 5.6e-4) while the step ends were within 1e-6; stepping onto
+  the 0.05 s grid costs 7-30 % more evaluations of ``f`` there;
 * a NaN or inf from ``f`` rejects the step and shrinks it tenfold; when the step
   size collapses after one, the run stops with ``RHSFUNC_FAIL`` (a blown-up
   state or coefficient), otherwise with ``ERR_FAIL``; more than ``max_steps``
@@ -72,7 +77,7 @@ def _combination(target: str, base: str, row: dict, scale: str = "h") -> str:
 
 
 def _stages_source() -> str:
-    """C of the step (stages 1-11 and the new state) and of the dense output."""
+    """C of the step (stages 1-11 and the new state) and of the error estimate."""
     step = ["static int step_stages(rk_ctx* c, double t, double h, const double* x,\n"
             "                       double** K, double* y, double* xnew) {\n    int i;\n"]
     for s in range(1, tab.N_STAGES):
@@ -92,26 +97,12 @@ def _stages_source() -> str:
                "    if (e5 == 0.0 && e3 == 0.0) return 0.0;\n"
                "    deno = e5 + 0.01 * e3;\n"
                "    return fabs(h) * e5 / sqrt(deno * NX);\n}\n\n")
-    dense = ["static int dense_coefficients(rk_ctx* c, double t, double h, const double* x,\n"
-             "                              const double* xnew, double** K, double* y,\n"
-             "                              double** F) {\n    int i;\n"]
-    for s in range(tab.N_STAGES + 1, tab.N_STAGES_DENSE):
-        dense.append(_combination("y", "x", tab.A[s]))
-        dense.append(f"    if (rhs(c, t + ({tab.C[s]!r}) * h, y, K[{s}])) return 1;\n")
-    dense.append("    for (i = 0; i < NX; ++i) {\n"
-                 "        double dx = xnew[i] - x[i];\n"
-                 "        F[0][i] = dx;\n"
-                 "        F[1][i] = h * K[0][i] - dx;\n"
-                 "        F[2][i] = 2.0 * dx - h * (K[12][i] + K[0][i]);\n    }\n")
-    for r, row in enumerate(tab.D):
-        terms = " + ".join(f"({v!r}) * K[{j}][i]" for j, v in row.items())
-        dense.append(f"    for (i = 0; i < NX; ++i) F[{r + 3}][i] = h * ({terms});\n")
-    dense.append("    return 0;\n}\n\n")
-    return "".join(step + err + dense)
+    return "".join(step + err)
 
 
 _DRIVER = r"""
-/* snakeocp.compiled.native: DOP853 with dense output, calling the ODE above */
+/* snakeocp.compiled.native: DOP853 stepping onto the output times, calling the
+   ODE above */
 #include <float.h>
 #include <math.h>
 #include <stdlib.h>
@@ -154,13 +145,6 @@ static double first_step(rk_ctx* c, double t, double hmax, const double* x, doub
     return fmin(fmin(100.0 * h, h1), hmax);
 }
 
-static void interpolate(double s, const double* x, double** F, double* out) {
-    int i;
-    for (i = 0; i < NX; ++i)
-        out[i] = x[i] + s * (F[0][i] + (1.0 - s) * (F[1][i] + s * (F[2][i] + (1.0 - s) * (
-                 F[3][i] + s * (F[4][i] + (1.0 - s) * (F[5][i] + s * F[6][i]))))));
-}
-
 /* Integrate from *t_io, x_io to grid[n_out - 1], writing the state at each grid
    time into xout (row by row); *h_io: step to try (0: estimate it), the next step
    on return. counters += [steps, accepted, rejected, evaluations]. Returns DONE,
@@ -169,64 +153,57 @@ static void interpolate(double s, const double* x, double** F, double* out) {
 int snake_dop853(double* t_io, double* x_io, double* h_io, const double* p, int n_out,
                  const double* grid, double* xout, double rtol, double atol,
                  long long max_steps, long long max_fev, long long* counters, int* reached) {
-    double *mem = malloc(sizeof(double) * (NX * 26 + @SZ_W@ + 1));
+    double *mem = malloc(sizeof(double) * (NX * 16 + @SZ_W@ + 1));
     casadi_int *iw = malloc(sizeof(casadi_int) * (@SZ_IW@ + 1));
-    double *K[16], *F[7], *x, *y, *xnew, *tmp, t = *t_io, tend = grid[n_out - 1];
-    double h = *h_io, err, fac, tnew, err_old = 1e-4;
-    long long since_output = 0; int k = 0, status = DONE, i, last, rejected = 0, bad = 0;
-    int dense_ready;
+    double *K[13], *x, *y, *xnew, *tmp, t = *t_io, h = *h_io, err, fac, gap;
+    double err_old = 1e-4;
+    long long since_output = 0; int k = 0, status = DONE, i, hit, rejected = 0, bad = 0;
     rk_ctx c;
     if (!mem || !iw) { free(mem); free(iw); *reached = 0; return NO_MEMORY; }
-    for (i = 0; i < 16; ++i) K[i] = mem + i * NX;
-    for (i = 0; i < 7; ++i) F[i] = mem + (16 + i) * NX;
-    x = mem + 23 * NX; y = mem + 24 * NX; xnew = mem + 25 * NX;
-    c.p = p; c.iw = iw; c.w = mem + 26 * NX; c.nfev = 0;
+    for (i = 0; i < 13; ++i) K[i] = mem + i * NX;
+    x = mem + 13 * NX; y = mem + 14 * NX; xnew = mem + 15 * NX;
+    c.p = p; c.iw = iw; c.w = mem + 16 * NX; c.nfev = 0;
     memcpy(x, x_io, sizeof(double) * NX);
     if (rhs(&c, t, x, K[0])) status = NOT_FINITE;
-    else if (!(h > 0.0)) h = first_step(&c, t, tend - t, x, K, y, rtol, atol);
+    else if (!(h > 0.0)) h = first_step(&c, t, grid[n_out - 1] - t, x, K, y, rtol, atol);
     while (status == DONE && k < n_out) {
         if (c.nfev >= max_fev) { status = BUDGET; break; }
         if (since_output >= max_steps) { status = TOO_MUCH_WORK; break; }
         if (h < 16.0 * DBL_EPSILON * fmax(fabs(t), 1.0)) {
             status = bad ? NOT_FINITE : STEP_TOO_SMALL; break;
         }
-        last = t + 1.01 * h >= tend;
-        if (last) h = tend - t;
+        /* every output time is a step end: the last step before it is shortened
+           (or the last two share the gap), so no sample is interpolated */
+        gap = grid[k] - t;
+        hit = 1.01 * h >= gap;
+        if (hit) h = gap;
+        else if (2.0 * h > gap) h = 0.5 * gap;
         since_output++; counters[0]++;
-        tnew = last ? tend : t + h;
         /* a NaN or inf anywhere (a stage, the estimate, f at the new state) is bad */
         bad = step_stages(&c, t, h, x, K, y, xnew);
         err = bad ? NAN : error_norm(h, K, x, xnew, rtol, atol);
-        if (!bad && err <= 1.0) bad = rhs(&c, tnew, xnew, K[12]);
+        if (!bad && err <= 1.0) bad = rhs(&c, hit ? grid[k] : t + h, xnew, K[12]);
         else if (!bad && !(err <= HUGE_VAL)) bad = 1;
         if (bad || err > 1.0) {
             fac = bad ? 0.1 : fmax(1.0 / 3.0, 0.9 * pow(err, -1.0 / 8.0));
             h *= fac; rejected = 1; counters[2]++;
             continue;
         }
-        bad = 0; counters[1]++;
-        dense_ready = 0;
-        while (k < n_out && grid[k] <= tnew) {
-            if (grid[k] == tnew) memcpy(xout + (size_t)k * NX, xnew, sizeof(double) * NX);
-            else {
-                if (!dense_ready && dense_coefficients(&c, t, h, x, xnew, K, y, F)) {
-                    status = NOT_FINITE; break;
-                }
-                dense_ready = 1;
-                interpolate((grid[k] - t) / h, x, F, xout + (size_t)k * NX);
-            }
-            k++; since_output = 0;
-        }
-        if (status != DONE) break;
-        /* PI control (Hairer's beta): less chatter where stability limits the step */
+        counters[1]++;
+        /* PI control (Hairer's beta; 0: the plain controller) */
         fac = 0.9 * pow(fmax(err, 1e-10), BETA * 0.2 - 0.125) * pow(err_old, BETA);
         fac = fmin(6.0, fmax(1.0 / 3.0, fac));
         if (rejected) fac = fmin(fac, 1.0);
         err_old = fmax(err, 1e-4);
         rejected = 0;
-        h *= fac; t = tnew;
+        t = hit ? grid[k] : t + h;
+        h *= fac;
         tmp = x; x = xnew; xnew = tmp;
         tmp = K[0]; K[0] = K[12]; K[12] = tmp;
+        if (hit) {
+            memcpy(xout + (size_t)k * NX, x, sizeof(double) * NX);
+            k++; since_output = 0;
+        }
     }
     *t_io = t; *h_io = h; *reached = k;
     memcpy(x_io, x, sizeof(double) * NX);
