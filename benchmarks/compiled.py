@@ -12,8 +12,10 @@ time is reported) and later uses load it.
   with the model and integrators already built/loaded, each at the loosest
   tolerance of TOLERANCE_LADDER (three per decade) where snakeocp is at least as
   accurate as the baseline (RK45 at 1e-6) against IDAS at 1e-11;
-  ``*_fig5_speedup_equal_accuracy`` is baseline time / compiled IDAS time (wall;
-  ``_cpu``: CPU times), ``..._cvodes`` the same with CVODES.
+  ``*_fig5_speedup_equal_accuracy`` is baseline time / ``simulate`` time with the
+  compiled DOP853 integrator (``solver="dop853"``, named in
+  ``*_fig5_equal_accuracy_solver``; wall, ``_cpu``: CPU times), ``..._idas``,
+  ``..._cvodes``, ``..._dop853`` the same with each compiled solver.
 * ``startup``: whole processes (the first run stores the graphs and runs on the
   VM, the second compiles the DAE, later runs load it), as a user runs them
   (bytecode cache on), interleaved so that each ratio compares runs under the same
@@ -95,8 +97,14 @@ def _timed_cpu(fn, repeats):
 
 
 #: tolerances tried, loosest first, until snakeocp is as accurate as the baseline:
-#: three per decade (1, 0.5, 0.2) so that the figure is not charged up to 10x too tight
-TOLERANCE_LADDER = tuple(m * 10.0 ** -e for e in range(6, 12) for m in (1.0, 0.5, 0.2))
+#: three per decade (1, 0.5, 0.2) so that the figure is not charged up to 10x too tight;
+#: from 1e-4, since DOP853 is as accurate as the baseline at 1e-5 (IDAS needs 1e-9)
+TOLERANCE_LADDER = tuple(m * 10.0 ** -e for e in range(4, 12) for m in (1.0, 0.5, 0.2))
+
+#: the in-process runs: (key, solver, compiled); the headline ratio is DOP853's
+SOLVER_MODES = (("vm", "idas", False), ("compiled", "idas", True),
+                ("compiled_cvodes", "cvodes", True), ("compiled_dop853", "dop853", True))
+HEADLINE_MODE = "compiled_dop853"
 
 
 def _equal_accuracy(m, sc, timepts, ref, err_base, solver: str):
@@ -132,8 +140,8 @@ def bench_inprocess(name: str, repeats: int, tol: float = 1e-6) -> dict:
     err_base = float(np.max(np.abs(xb[-1, nq - 2:nq] - ref)))
     out = {"model": name, "baseline_integration_s": t_base, "baseline_integration_cpu_s": c_base,
            "baseline_error_m": err_base, "load_average": list(os.getloadavg())}
-    for mode, solver in (("vm", "idas"), ("compiled", "idas"), ("compiled_cvodes", "cvodes")):
-        compiled.set_enabled(mode != "vm")
+    for mode, solver, on in SOLVER_MODES:
+        compiled.set_enabled(on)
         t0 = time.perf_counter()
         m = make_model(name, params)
         simulate(m, sc.gait, sc.controller, timepts=timepts, rtol=tol, atol=tol, solver=solver)
@@ -146,10 +154,14 @@ def bench_inprocess(name: str, repeats: int, tol: float = 1e-6) -> dict:
                      "cpu_s": cpu, "final_position": tr.cm_position[-1].tolist()}
     compiled.set_enabled(None)
     out["load_average_end"] = list(os.getloadavg())
-    out["speedup_equal_accuracy"] = t_base / out["compiled"]["wall_s"]
-    out["speedup_equal_accuracy_cpu"] = c_base / out["compiled"]["cpu_s"]
-    out["speedup_equal_accuracy_vm"] = t_base / out["vm"]["wall_s"]
-    out["speedup_equal_accuracy_cvodes"] = t_base / out["compiled_cvodes"]["wall_s"]
+    head = out[HEADLINE_MODE]
+    out["equal_accuracy_solver"] = head["solver"]
+    out["speedup_equal_accuracy"] = t_base / head["wall_s"]
+    out["speedup_equal_accuracy_cpu"] = c_base / head["cpu_s"]
+    for mode, suffix in (("vm", "vm"), ("compiled", "idas"), ("compiled_cvodes", "cvodes"),
+                         ("compiled_dop853", "dop853")):
+        out[f"speedup_equal_accuracy_{suffix}"] = t_base / out[mode]["wall_s"]
+        out[f"speedup_equal_accuracy_{suffix}_cpu"] = c_base / out[mode]["cpu_s"]
     out["compiled_over_vm"] = out["vm"]["wall_s"] / out["compiled"]["wall_s"]
     out["same_result_as_vm"] = (out["vm"]["tol"] == out["compiled"]["tol"]
                                 and out["vm"]["final_position"]
@@ -330,16 +342,23 @@ def run_fig5_and_startup(repeats: int, cache: Path) -> dict:
             key = name.replace("-", "_")
             result[f"{key}_fig5_inprocess"] = r
             result[f"{key}_fig5_speedup_equal_accuracy"] = r["speedup_equal_accuracy"]
-            result[f"{key}_fig5_speedup_equal_accuracy_cvodes"] = \
-                r["speedup_equal_accuracy_cvodes"]
+            for solver in ("idas", "cvodes", "dop853"):
+                result[f"{key}_fig5_speedup_equal_accuracy_{solver}"] = \
+                    r[f"speedup_equal_accuracy_{solver}"]
+            result[f"{key}_fig5_speedup_equal_accuracy_cpu"] = r["speedup_equal_accuracy_cpu"]
+            result[f"{key}_fig5_equal_accuracy_solver"] = r["equal_accuracy_solver"]
             say(f"{name} Fig. 5 in process at equal accuracy (baseline error "
                 f"{r['baseline_error_m']:.2e} m): baseline {r['baseline_integration_s']:.2f} s; "
                 f"VM {r['vm']['wall_s']:.3f} s at {r['vm']['tol']:g} "
-                f"({r['speedup_equal_accuracy_vm']:.1f}x); compiled {r['compiled']['wall_s']:.3f} "
-                f"s at {r['compiled']['tol']:g} ({r['speedup_equal_accuracy']:.1f}x, CPU "
-                f"{r['speedup_equal_accuracy_cpu']:.1f}x); compiled CVODES "
+                f"({r['speedup_equal_accuracy_vm']:.1f}x); compiled IDAS "
+                f"{r['compiled']['wall_s']:.3f} s at {r['compiled']['tol']:g} "
+                f"({r['speedup_equal_accuracy_idas']:.1f}x, CPU "
+                f"{r['speedup_equal_accuracy_idas_cpu']:.1f}x); compiled CVODES "
                 f"{r['compiled_cvodes']['wall_s']:.3f} s at {r['compiled_cvodes']['tol']:g} "
-                f"({r['speedup_equal_accuracy_cvodes']:.1f}x); same result as the VM: "
+                f"({r['speedup_equal_accuracy_cvodes']:.1f}x); DOP853 in C "
+                f"{r['compiled_dop853']['wall_s']:.3f} s at {r['compiled_dop853']['tol']:g} "
+                f"({r['speedup_equal_accuracy_dop853']:.1f}x, CPU "
+                f"{r['speedup_equal_accuracy_dop853_cpu']:.1f}x); same result as the VM: "
                 f"{r['same_result_as_vm']}; load {r['load_average'][0]:.1f}")
         s = bench_startup(max(repeats, 3), cache / "startup")
         result["startup"] = s

@@ -553,8 +553,16 @@ def main(argv=None) -> int:
         result["compiled"] = cr
         for k in ("complex_fig5_speedup_equal_accuracy",
                   "control_oriented_fig5_speedup_equal_accuracy",
+                  "complex_fig5_speedup_equal_accuracy_cpu",
+                  "control_oriented_fig5_speedup_equal_accuracy_cpu",
+                  "complex_fig5_equal_accuracy_solver",
+                  "control_oriented_fig5_equal_accuracy_solver",
+                  "complex_fig5_speedup_equal_accuracy_idas",
+                  "control_oriented_fig5_speedup_equal_accuracy_idas",
                   "complex_fig5_speedup_equal_accuracy_cvodes",
                   "control_oriented_fig5_speedup_equal_accuracy_cvodes",
+                  "complex_fig5_speedup_equal_accuracy_dop853",
+                  "control_oriented_fig5_speedup_equal_accuracy_dop853",
                   "complex_fig5_whole_process_over_import_floor",
                   "complex_fig5_whole_process_speedup"):
             result[k] = cr[k]
