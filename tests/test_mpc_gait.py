@@ -137,20 +137,31 @@ def test_gait_settings_are_checked():
         GaitMpcSettings(frequency_bounds=(2.0, 1.0))
     with pytest.raises(ValueError, match="fd_periods"):
         GaitMpcSettings(fd_periods=2)
+    with pytest.raises(TypeError, match="proximal must be a number, got str"):
+        GaitMpcSettings(proximal="0.05")
+    with pytest.raises(ValueError, match="power_backoff"):
+        GaitMpcSettings(power_backoff=-0.1)
 
 
-def test_command_gait_decision_json(capsys):
+def test_command_gait_decision_json(tmp_path, capsys):
+    """The JSON and the settings file: the rate, solver and tolerance this variant
+    decided are recorded (a rerun with --config repeats the run)."""
     import json
+    import tomllib
 
     from snakeocp.cli import main
 
+    out = tmp_path / "speed.csv"
     rc = main(["mpc", "--plant", "control-oriented", "--objective", "speed", "--decision",
-               "gait", "--t-final", "6", "--json"])
+               "gait", "--t-final", "6", "--out", str(out), "--json"])
     assert rc == 0
     data = json.loads(capsys.readouterr().out)
     assert data["decision"] == "gait" and data["steps"] == 2 and data["failures"] == 0
     assert data["settings"]["modifiers"] == "first-order"
     assert len(data["final_gait"]) == 4
+    recorded = tomllib.loads((tmp_path / "speed.csv.settings.toml").read_text())
+    assert recorded["rate"] == pytest.approx(1 / 3) and recorded["nlp-solver"] == "ipopt"
+    assert recorded["tol"] == 1e-8 and recorded["decision"] == "gait"
 
 
 @pytest.mark.parametrize("argv, word", [(["--objective", "path"], "--objective speed"),

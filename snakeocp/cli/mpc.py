@@ -53,10 +53,13 @@ def register(sub) -> None:
                         "segment by segment with circle-of-acceptance switching")
     p.add_argument("--horizon", type=float,
                    help="prediction horizon [s] (default one gait period, 3 s at 120 deg/s)")
-    p.add_argument("--rate", type=float, default=10.0, help="control rate [Hz] (default 10)")
-    p.add_argument("--nlp-solver", choices=["fatrop", "ipopt", "rti"], default="rti",
+    p.add_argument("--rate", type=float,
+                   help="control rate [Hz] (default 10; --decision gait: 1/3, one update "
+                        "per 3 s)")
+    p.add_argument("--nlp-solver", choices=["fatrop", "ipopt", "rti"],
                    help="fatrop, IPOPT (the reference) or a real-time iteration "
-                        "(sqpmethod + hpipm, one iteration per step; default rti)")
+                        "(sqpmethod + hpipm, one iteration per step; default rti; "
+                        "--decision gait takes ipopt only)")
     p.add_argument("--current", type=float, nargs=2, metavar=("VX", "VY"), default=(0.0, 0.0),
                    help="constant current (V_x, V_y) [m/s] (default none)")
     p.add_argument("--start-position", type=float, nargs=2, metavar=("X", "Y"),
@@ -67,8 +70,8 @@ def register(sub) -> None:
     p.add_argument("--power-budget", type=float,
                    help="mean power budget [W of the plant] (default: 0.195 W for speed, the "
                         "gait's plant power for path)")
-    p.add_argument("--tol", type=float, default=1e-6,
-                   help="fatrop / IPOPT tolerance (default 1e-6)")
+    p.add_argument("--tol", type=float,
+                   help="fatrop / IPOPT tolerance (default 1e-6; --decision gait 1e-8)")
     p.add_argument("--max-iter", type=int, default=100,
                    help="fatrop / IPOPT iterations per step (default 100)")
     p.add_argument("--links", type=int, default=10, help="number of links N (default 10)")
@@ -79,6 +82,19 @@ def register(sub) -> None:
                    help="write the plant's trajectory with the cross-track error")
     add_json_flag(p)
     p.set_defaults(func=run)
+
+
+#: the defaults of the options whose default depends on ``--decision`` (recorded in
+#: the settings file as values the run decided)
+DECISION_DEFAULTS = {"acceleration": {"rate": 10.0, "nlp_solver": "rti", "tol": 1e-6},
+                     "gait": {"rate": 1.0 / 3.0, "nlp_solver": "ipopt", "tol": 1e-8}}
+
+
+def _resolve_decision_defaults(args) -> None:
+    for dest, value in DECISION_DEFAULTS[args.decision].items():
+        if getattr(args, dest) is None:
+            setattr(args, dest, value)
+            record_resolved(args, **{dest: value})
 
 
 def _check(args) -> None:
@@ -116,6 +132,7 @@ def run(args) -> int:
     from ..mpc import RAM2016_GAIT, MpcSettings, run_mpc
     from ..params import paper_params
 
+    _resolve_decision_defaults(args)
     _check(args)
     if args.decision == "gait":
         return _run_gait(args)
@@ -170,19 +187,17 @@ def _run_gait(args) -> int:
     if args.objective != "speed":
         raise ValueError("--decision gait needs --objective speed (the economic MPC), got "
                          f"--objective {args.objective}")
-    if given(args, "nlp_solver") and args.nlp_solver != "ipopt":
+    if args.nlp_solver != "ipopt":
         raise ValueError("--decision gait solves its four-variable NLP with IPOPT; "
                          f"--nlp-solver {args.nlp_solver} is for --decision acceleration")
-    if given(args, "path"):
+    if args.path != "line":
         raise ValueError("--path is for the path objective; --decision gait swims for speed")
-    interval = 1.0 / args.rate if given(args, "rate") else 3.0
+    interval = 1.0 / args.rate
     horizon = 3.0 if args.horizon is None else args.horizon
     budget = SPEED_POWER_BUDGET if args.power_budget is None else args.power_budget
-    tol = args.tol if given(args, "tol") else 1e-8
-    record_resolved(args, horizon=horizon, rate=1.0 / interval, power_budget=budget,
-                    nlp_solver="ipopt", tol=tol)
+    record_resolved(args, horizon=horizon, power_budget=budget)
     settings = GaitMpcSettings(interval=interval, horizon=horizon, power_budget=budget,
-                               tol=tol)
+                               tol=args.tol)
     current = tuple(float(c) for c in args.current)
     pred, schedule = _predictor(args, current, BEST_SINUSOIDAL_GAIT)
     plant = make_model(args.plant, _with_current(paper_params(args.plant, args.links), current),

@@ -37,6 +37,7 @@ sigma_i`` keep each step small (the predictor's curvature in ``alpha`` is convex
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import casadi as ca
@@ -56,6 +57,8 @@ GAIT_PARAMETERS = ("amplitude", "frequency", "phase_shift", "offset")
 
 
 def _check_positive(name: str, value, unit: str = "") -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__} {value!r}")
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be > 0 {unit}, got {value!r}".rstrip())
 
@@ -120,7 +123,9 @@ class GaitMpcSettings:
     def __post_init__(self):
         for name in ("interval", "horizon", "step", "power_budget", "trust_region",
                      "proximal", "tol"):
-            _check_positive(name, float(getattr(self, name)))
+            _check_positive(name, getattr(self, name))
+        if not self.tol < 1:
+            raise ValueError(f"tol must be in (0, 1), got {self.tol!r}")
         if not 0 <= self.power_backoff < 0.5:
             raise ValueError(f"power_backoff must be in [0, 0.5), got {self.power_backoff!r}")
         if self.modifiers not in ("first-order", "zeroth-order", "none"):
