@@ -26,6 +26,7 @@ from .compiled import NativeIntegrator
 from .closedloop import (SOLVERS, closed_loop_functions, gait_parameter_matrix,
                          integrator_inputs, segment_integrator)
 from .gaits import Gait, JointPD, gait_parameter_vector
+from .models._store import graph_identity
 from .models.base import Model
 from .status import (RAISE_ON_FAILURE, SolveFailure, SolveInterrupted, Status, check_result,
                      watch_interrupts)
@@ -345,7 +346,8 @@ def _make_trajectory(model, gait, controller, t, x, p, stats, status, message,
                      extra) -> Trajectory:
     fns = closed_loop_functions(model, controller.kind)
     k = t.size
-    u_batch = model.cached(("u_batch", controller.kind), lambda: batch_function(fns["u"]))
+    u_batch = model.cached(("u_batch", controller.kind), lambda: batch_function(
+        fns["u"], identity=graph_identity(model, f"closed_loop {controller.kind} u")))
     G = gait_parameter_matrix(gait, controller, model.n_links, t)
     u = u_batch(t[None, :], x.T, G, p, k=k)[0].T
     out = model.evaluate_outputs(x, u, p)

@@ -383,3 +383,16 @@ def test_a_big_source_is_built_quick_and_optimised_in_the_background(cache, monk
     compiled.compile_function(_function("f_big_now"))
     assert [json.loads(m.read_text())["flags"] for m in cache.glob("f_big_now-*.json")] == [
         ["-O1"]]
+
+
+def test_a_given_identity_keys_the_entry_in_place_of_the_serialised_graph(cache):
+    """compile_function(identity=...): the same identity loads the entry built for
+    it, another identity gets its own; the library computes ``f``."""
+    f = _function()
+    g = compiled.compile_function(f, identity="demo graph\noutputs")
+    compiled.compile_function(f, identity="demo graph\noutputs")
+    compiled.compile_function(f, identity="other graph\noutputs")
+    assert [r.action for r in compiled.REPORTS] == ["compiled", "loaded", "compiled"]
+    assert compiled.cache_info()["entries"] == 2
+    x, p = np.array([0.3, -0.2, 0.5, 0.1]), np.array([0.7, -1.1])
+    assert np.allclose(np.array(g(x, p)), np.array(f(x, p)), rtol=1e-12, atol=0)

@@ -174,3 +174,52 @@ def test_no_command_imports_plots_frames_or_scipy_to_start():
                          capture_output=True, text=True, check=True).stdout
     for name, modules in json.loads(out).items():
         assert not set(modules) & set(HEAVY), (name, set(modules) & set(HEAVY))
+
+
+def test_trajectory_functions_are_keyed_by_the_stored_graph(tmp_path, monkeypatch):
+    """After a simulation on a model made by make_model, the actuator Function was
+    compiled under the stored graph's identity (models._store.graph_identity), never
+    serialised for its cache key (5 ms for the complex model's); its values agree
+    with the VM's; two link counts, two controller kinds, and a model made with
+    compilation off, do not share an identity."""
+    import casadi as ca
+    import numpy as np
+    import pytest
+
+    from snakeocp import compiled
+    from snakeocp.gaits import Gait, JointPD
+    from snakeocp.models import make_model
+    from snakeocp.models._store import graph_identity
+    from snakeocp.params import paper_params
+    from snakeocp.simulate import simulate
+
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("SNAKEOCP_NO_COMPILE", raising=False)
+    serialised = []
+    plain = ca.Function.serialize
+
+    def spy(self, *args):
+        serialised.append(self.name())
+        return plain(self, *args)
+
+    gait, t = Gait("lateral", 0.3, 2.0, 0.5), np.linspace(0.0, 0.5, 6)
+    try:
+        compiled.set_enabled(False)
+        vm_model = make_model("complex", paper_params("complex", 3))
+        vm = simulate(vm_model, gait, JointPD(), timepts=t)
+        compiled.set_enabled(True)
+        model = make_model("complex", paper_params("complex", 3))
+        other = make_model("complex", paper_params("complex", 4))
+        monkeypatch.setattr(ca.Function, "serialize", spy)
+        run = simulate(model, gait, JointPD(), timepts=t)
+    finally:
+        compiled.set_enabled(None)
+    assert "actuator" not in serialised, serialised
+    assert "actuator" in {r.name for r in compiled.REPORTS if r.path}
+    assert np.allclose(run.u, vm.u, rtol=1e-9, atol=1e-12)
+    what = "closed_loop acceleration u"
+    assert graph_identity(vm_model, what) is None
+    assert graph_identity(model, what) not in (graph_identity(other, what),
+                                               graph_identity(model, "closed_loop torque u"))

@@ -52,13 +52,14 @@ from pathlib import Path
 from ._common import (REPORTS, CompileNotice, CompileReport, cache_dir, compiler, enabled,
                       entry_ok, set_enabled)
 from .functions import compile_function, compile_library
-from .graphs import load_or_build, package_fingerprint
+from .graphs import graph_digest, load_or_build, package_fingerprint
 from .integrators import integrator
 from .native import NativeIntegrator, NativeSolverUnavailable, ode_integrator
 
 __all__ = ["CompileNotice", "CompileReport", "REPORTS", "cache_dir", "cache_info", "clear_cache",
-           "compile_function", "compile_library", "compiler", "enabled", "integrator",
-           "load_or_build", "NativeIntegrator", "NativeSolverUnavailable", "ode_integrator",
+           "compile_function", "compile_library", "compiler", "enabled", "graph_digest",
+           "integrator", "load_or_build", "NativeIntegrator", "NativeSolverUnavailable",
+           "ode_integrator",
            "package_fingerprint", "set_enabled"]
 
 

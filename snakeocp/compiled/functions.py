@@ -14,7 +14,8 @@ __all__ = ["compile_function", "compile_library"]
 
 
 def compile_function(f: ca.Function, *, with_jacobian: bool = True,
-                     folder: str | os.PathLike | None = None) -> ca.Function:
+                     folder: str | os.PathLike | None = None,
+                     identity: str | None = None) -> ca.Function:
     """A compiled copy of ``f`` from the disk cache (built on first use), or ``f``.
 
     Args:
@@ -22,6 +23,11 @@ def compile_function(f: ca.Function, *, with_jacobian: bool = True,
         with_jacobian: also compile ``f.jacobian()`` into the same library, so that
             solvers that differentiate ``f`` (IDAS, IPOPT) run compiled code too.
         folder: cache folder (default :func:`cache_dir`).
+        identity: what determines ``f`` when the caller knows it, for the cache key
+            in place of ``f.serialize()`` (5 ms for the complex model's actuator
+            function): e.g. :meth:`snakeocp.models.Model.graph_identity` for a
+            Function derived from a stored model graph. It must change whenever
+            ``f`` could; None: the serialised graph.
 
     Returns:
         An external Function with the same name, inputs and outputs as ``f``; or
@@ -33,7 +39,8 @@ def compile_function(f: ca.Function, *, with_jacobian: bool = True,
     t0 = time.perf_counter()
     # the serialised graph identifies the Function (and is far cheaper to make
     # than its C source, which is generated only when the entry is built)
-    lib, action = cached_library(f.name(), f.serialize(), lambda: c_source(f, with_jacobian),
+    key = f.serialize() if identity is None else f"given: {identity}"
+    lib, action = cached_library(f.name(), key, lambda: c_source(f, with_jacobian),
                                   {"jacobian": with_jacobian}, folder)
     if lib is None:
         return f

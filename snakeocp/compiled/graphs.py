@@ -11,7 +11,7 @@ import casadi as ca
 
 from ._common import cache_dir, enabled
 
-__all__ = ["DeferredFunction", "load_or_build", "package_fingerprint"]
+__all__ = ["DeferredFunction", "graph_digest", "load_or_build", "package_fingerprint"]
 
 
 class DeferredFunction:
@@ -19,14 +19,15 @@ class DeferredFunction:
     (what :func:`load_or_build` returns for the names in its ``lazy``).
 
     Args:
-        text: the Function's serialisation.
+        text: the Function's serialisation (text, or its ASCII bytes).
     """
 
-    def __init__(self, text: str):
+    def __init__(self, text: str | bytes):
         self.text = text
 
     def load(self) -> ca.Function:
-        return ca.Function.deserialize(self.text)
+        text = self.text
+        return ca.Function.deserialize(text if isinstance(text, str) else text.decode())
 
 
 _FINGERPRINT: list[str] = []
@@ -62,6 +63,18 @@ def _source_stamps(folder: str, prefix: str) -> list[tuple[str, int, int]]:
     return out
 
 
+def graph_digest(key: dict) -> str:
+    """The digest that names the stored graph of ``key`` (see :func:`load_or_build`):
+    it covers ``key``, the package's source and CasADi's version, so it also
+    identifies any Function this code derives from that graph.
+
+    Args:
+        key: JSON-serialisable description of what is built.
+    """
+    return hashlib.sha256(json.dumps({"key": key, "source": package_fingerprint()},
+                                     sort_keys=True, default=str).encode()).hexdigest()[:32]
+
+
 def load_or_build(tag: str, key: dict, build, *, folder: str | os.PathLike | None = None,
                   lazy: tuple = ()):
     """CasADi Functions and JSON data built once per source version, then read back.
@@ -87,28 +100,61 @@ def load_or_build(tag: str, key: dict, build, *, folder: str | os.PathLike | Non
     """
     if not enabled():
         return build()
-    digest = hashlib.sha256(json.dumps({"key": key, "source": package_fingerprint()},
-                                       sort_keys=True, default=str).encode()).hexdigest()[:32]
+    digest = graph_digest(key)
     folder = Path(folder) if folder is not None else cache_dir()
     path = folder / f"{tag}-{digest}.graph"
     try:
-        record = json.loads(path.read_text())
-        if record.get("digest") == digest:
-            fns = {k: DeferredFunction(v) if k in lazy else ca.Function.deserialize(v)
-                   for k, v in record["functions"].items()}
-            return fns, record["data"]
-    except (OSError, ValueError, KeyError, RuntimeError, TypeError, AttributeError):
+        return _read_graph(path, digest, lazy)
+    except (OSError, ValueError, KeyError, RuntimeError, TypeError, AttributeError,
+            UnicodeDecodeError):
         pass
     fns, data = build()
-    import tempfile
-
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        text = json.dumps({"digest": digest, "tag": tag, "data": data,
-                           "functions": {k: f.serialize() for k, f in fns.items()}})
-        with tempfile.NamedTemporaryFile("w", dir=folder, prefix=".graph-", delete=False) as fh:
-            fh.write(text)
-        os.replace(fh.name, path)
+        _write_graph(path, digest, tag, fns, data)
     except OSError:
         pass                    # a read-only cache: the graph is simply not kept
     return fns, data
+
+
+#: the first line of a stored graph (bump the number when the layout changes)
+_MAGIC = b"snakeocp graph 2\n"
+
+
+def _write_graph(path: Path, digest: str, tag: str, fns: dict, data: dict) -> None:
+    """Write a stored graph atomically: :data:`_MAGIC`, one line of JSON (``digest``,
+    ``tag``, ``data``, where each Function's serialisation lies in the body, and
+    the body's size), then the serialisations one after the other. A reader parses
+    the one short line and decodes only the Functions it deserialises (JSON-
+    parsing the 2.8 MB of the complex model's serialisations took 8 ms)."""
+    import tempfile
+
+    bodies = {k: f.serialize().encode() for k, f in fns.items()}
+    where, start = {}, 0
+    for k, b in bodies.items():
+        where[k] = [start, len(b)]
+        start += len(b)
+    head = json.dumps({"digest": digest, "tag": tag, "data": data, "functions": where,
+                       "size": start}).encode()
+    with tempfile.NamedTemporaryFile("wb", dir=path.parent, prefix=".graph-",
+                                     delete=False) as fh:
+        fh.write(_MAGIC + head + b"\n" + b"".join(bodies.values()))
+    os.replace(fh.name, path)
+
+
+def _read_graph(path: Path, digest: str, lazy: tuple) -> tuple[dict, dict]:
+    """``(functions, data)`` of a file of :func:`_write_graph`; a ValueError (or the
+    error of a read or a deserialisation) for one that is not complete and whole."""
+    raw = path.read_bytes()
+    if not raw.startswith(_MAGIC):
+        raise ValueError(f"{path.name}: not a stored graph")
+    end = raw.index(b"\n", len(_MAGIC))
+    record = json.loads(raw[len(_MAGIC):end])
+    body = end + 1
+    if record.get("digest") != digest or len(raw) - body != record["size"]:
+        raise ValueError(f"{path.name}: another graph or an incomplete file")
+    fns = {}
+    for k, (start, size) in record["functions"].items():
+        text = raw[body + start:body + start + size]
+        fns[k] = DeferredFunction(text) if k in lazy else ca.Function.deserialize(text.decode())
+    return fns, record["data"]

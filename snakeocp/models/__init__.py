@@ -51,13 +51,16 @@ def make_model(name: str, params=None, **options) -> Model:
     if not hasattr(params, "vector") or not hasattr(params, "n_links"):
         return builder(params, **options)        # the builder says what is wrong
     from .. import compiled
-    from ._store import LAZY_FUNCTIONS, from_record, to_record
+    from ._store import LAZY_FUNCTIONS, STORED_GRAPH, from_record, to_record
 
+    graph = {"model": key, "n_links": int(params.n_links), "options": sorted(options.items())}
     functions, data = compiled.load_or_build(
-        f"model-{key}", {"model": key, "n_links": int(params.n_links),
-                         "options": sorted(options.items())},
-        lambda: to_record(builder(params, **options)), lazy=LAZY_FUNCTIONS)
-    return from_record(functions, data, params.vector())
+        f"model-{key}", graph, lambda: to_record(builder(params, **options)),
+        lazy=LAZY_FUNCTIONS)
+    model = from_record(functions, data, params.vector())
+    if compiled.enabled():            # the graph is stored (see _store.graph_identity)
+        model.cached(STORED_GRAPH, lambda: f"model-{key}-{compiled.graph_digest(graph)}")
+    return model
 
 
 def joint_layout(name: str) -> JointLayout:

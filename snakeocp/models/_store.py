@@ -87,3 +87,26 @@ def from_record(functions: dict, data: dict, default_params) -> Model:
         object.__delattr__(model, name)
     object.__setattr__(model, "_deferred", deferred)
     return model
+
+
+def graph_identity(model: Model, what: str) -> str | None:
+    """What identifies the Function ``what`` derived from ``model``'s graph by this
+    version of the package, for the key of its compiled library in place of the
+    serialised Function (:func:`snakeocp.compiled.compile_function`; serialising
+    the complex model's actuator function takes 5 ms): the name of the stored
+    graph the model was read from or stored as (its digest covers the model's
+    name, links and options, the package's source and CasADi's version) and
+    ``what``; None for a model not made by :func:`snakeocp.models.make_model`
+    with compilation on.
+
+    Args:
+        model: the model.
+        what: how the Function is derived, unique among the model's Functions
+            (``"closed_loop acceleration u"``).
+    """
+    graph = model.cached(STORED_GRAPH, lambda: None)
+    return None if graph is None else f"{graph}\n{what}"
+
+
+#: the key in :meth:`Model.cached` of the name of the stored graph (set by make_model)
+STORED_GRAPH = ("stored_graph",)
