@@ -8,7 +8,8 @@
    horizon) against ILOS (issue 13's defaults): period-mean cross-track error,
    convergence times, mean powers. The same MPC on the control-oriented plant.
 2. Economic MPC (maximise the mean forward velocity under 0.195 W) on the
-   complex plant in still water; compare with the best sinusoidal gait of
+   complex plant in still water, on the joint accelerations and on the gait
+   parameters (``decision="gait"``); compare with the best sinusoidal gait of
    ``snakeocp optimise-gait --model complex --objective speed --power-budget
    0.195`` (pass its JSON with ``--optimum FILE``).
 
@@ -63,11 +64,14 @@ def main() -> None:
     axes[0].set(xlabel="t [s]", ylabel="period-mean cross-track error [m]",
                 title="RAM 2016 start, V = (0, 0.05) m/s")
     axes[0].legend()
-    res = speed_scenario(t_final=t_speed)
-    s = res.summary()
-    summary["mpc_speed_complex"] = s
-    axes[1].plot(res.trajectory.t, res.trajectory.forward_velocity, lw=0.5,
-                 label="economic MPC, complex plant")
+    for decision in ("acceleration", "gait"):
+        res = speed_scenario(t_final=t_speed, decision=decision)
+        s = res.summary()
+        summary[f"mpc_speed_complex_{decision}"] = s
+        axes[1].plot(res.trajectory.t, res.trajectory.forward_velocity, lw=0.5,
+                     label=f"economic MPC on the {decision}, complex plant")
+        print(f"MPC speed on the {decision}, complex: {s['mean_forward_velocity_last_60s']:.4f}"
+              f" m/s over the last 60 s at {s['mean_power_last_60s']:.4f} W")
     if args.optimum:
         opt = json.loads(Path(args.optimum).read_text())
         summary["optimise_gait"] = {k: opt.get(k) for k in ("pattern", "alpha", "omega", "beta",
@@ -77,8 +81,6 @@ def main() -> None:
                         label="best sinusoidal gait (0.195 W)")
     axes[1].set(xlabel="t [s]", ylabel="forward velocity [m/s]", title="economic MPC")
     axes[1].legend()
-    print(f"MPC speed, complex: {s['mean_forward_velocity_last_60s']:.4f} m/s over the last "
-          f"60 s at {s['mean_power_last_60s']:.4f} W")
     fig.tight_layout()
     fig.savefig(out / "mpc.png", dpi=120)
     (out / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=1))
