@@ -102,6 +102,19 @@ def test_too_coarse_a_mesh_falls_back_to_idas(model, idas_orbit, monkeypatch):
     monkeypatch.setattr(reduced_monodromy, "_step_sizes", lambda t, rates, omega: 1.0 + 0 * t)
     yT, _ = reduced_monodromy.period_map_and_monodromy(model, y, P)
     assert np.max(np.abs(yT - period_map(model, GAIT, JointPD(), y, tol=1e-11))) > 1e-5
+    _assert_idas_monodromy(idas_orbit, monkeypatch)
+
+
+def test_a_period_beyond_the_largest_mesh_falls_back_to_idas(model, idas_orbit,
+                                                              monkeypatch):
+    y, P = _inputs(model, idas_orbit)
+    monkeypatch.setattr(reduced_monodromy, "STEP_COUNTS", (4,))
+    with pytest.raises(ValueError, match="more than 4"):
+        reduced_monodromy.period_map_and_monodromy(model, y, P)
+    _assert_idas_monodromy(idas_orbit, monkeypatch)
+
+
+def _assert_idas_monodromy(idas_orbit, monkeypatch):
     monkeypatch.setattr(compiled, "enabled", lambda: True)
     model_on = make_model("control-oriented", paper_params("control-oriented", 4))
     o = find_periodic_orbit(model_on, GAIT, JointPD(), tol=1e-9, integrator_tol=1e-11)

@@ -147,23 +147,16 @@ def _build_period_functions(model: Model, kind: str, tol: float):
 
 
 def _reduced_period_functions(model: Model, kind: str, tol: float, F: ca.Function) -> dict:
-    """The period map on IDAS, its monodromy from the reduced closed loop's compiled
-    variational equations (:mod:`.reduced_monodromy`). Where the reduced loop's
-    period map strays from IDAS's by more than ``1e-8 (1 + |y(T)|)`` (its fixed
-    mesh too coarse for the gait) the monodromy comes from IDAS's sensitivities."""
+    """The period map on IDAS, its monodromy from :mod:`.reduced_monodromy`
+    (IDAS's sensitivities where that does not serve the gait)."""
     fmap = _period_functions_of(model, F, jacobian=False)["map"]
 
-    def jac(y, P, z0):
-        yT = _numeric(fmap(y, P, z0))
-        yT_reduced, J = reduced_monodromy.period_map_and_monodromy(model, y, P)
-        if np.max(np.abs(yT_reduced - yT)) <= 1e-8 * (1.0 + np.max(np.abs(yT))):
-            return yT, J
-        exact = model.cached(("period_map_sensitivities", kind, tol), lambda: (
+    def exact():
+        return model.cached(("period_map_sensitivities", kind, tol), lambda: (
             _period_functions_of(model, segment_integrator(
-                model, kind, "idas", (1.0,), tol, tol, 200000, differentiable=True))))
-        return exact["jac"](y, P, z0)
+                model, kind, "idas", (1.0,), tol, tol, 200000, differentiable=True))))["jac"]
 
-    return {"map": fmap, "jac": jac}
+    return {"map": fmap, "jac": reduced_monodromy.checked_jacobian(model, fmap, exact)}
 
 
 def _period_functions_of(model: Model, F: ca.Function, adjoint: bool = False,

@@ -45,7 +45,8 @@ from ..closedloop import body_vector_field, full_state, joint_and_body_indices
 from ..gaits import N_GAIT_PARAMS, symbolic_reference
 from ..models.base import Model
 
-__all__ = ["applies", "monodromy_function", "mesh_data", "period_map_and_monodromy"]
+__all__ = ["applies", "checked_jacobian", "monodromy_function", "mesh_data",
+           "period_map_and_monodromy"]
 
 #: step counts the mesh is scaled to (one compiled Function per count)
 STEP_COUNTS = tuple(int(round(256 * 2 ** (k / 4))) for k in range(25))
@@ -246,3 +247,29 @@ def period_map_and_monodromy(model: Model, y, P) -> tuple[np.ndarray, np.ndarray
     PhiT = _expm_error(kp, kd, np.array([period]))[0].ravel()
     yT, J = monodromy_function(model, D.shape[1])(y, P, D, PhiT)
     return np.array(yT).ravel(), np.array(J)
+
+
+def checked_jacobian(model: Model, period_map, exact):
+    """``jac(y, P, z0) -> (y(T), J)``: ``y(T)`` from ``period_map`` (IDAS), ``J``
+    from :func:`period_map_and_monodromy` where its own ``y(T)`` agrees with
+    IDAS's to ``1e-8 (1 + |y(T)|)``; otherwise (the mesh too coarse for the
+    gait, or a period longer than the largest mesh serves) from ``exact()``,
+    IDAS's sensitivities.
+
+    Args:
+        model: the model (:func:`applies`).
+        period_map: the Function ``(y, P, z0) -> y(T)``.
+        exact: returns the Function ``(y, P, z0) -> (y(T), J)`` to fall back on.
+    """
+
+    def jac(y, P, z0):
+        yT = np.array(period_map(y, P, z0)).ravel()
+        try:
+            yT_reduced, J = period_map_and_monodromy(model, y, P)
+        except ValueError:          # a period longer than the largest mesh serves
+            yT_reduced = np.full_like(yT, np.nan)
+        if np.max(np.abs(yT_reduced - yT)) <= 1e-8 * (1.0 + np.max(np.abs(yT))):
+            return yT, J
+        return exact()(y, P, z0)
+
+    return jac
