@@ -126,6 +126,24 @@ def test_the_step_takes_up_the_budget_slack_to_first_order(predictor):
     assert g_v @ d > 0
 
 
+def test_gradient_interval_sets_how_often_the_plant_gradient_is_fitted(predictor):
+    """``gradient_interval = inf``: the plant's gradients fitted once, at the start
+    (the same in every update's log); 0: at every update (each differs)."""
+    from snakeocp.mpc import run_gait_mpc
+
+    plant = make_model("control-oriented", current=True)
+    logs = {}
+    for interval in (math.inf, 0.0):
+        res = run_gait_mpc(plant, predictor, GaitMpcSettings(gradient_interval=interval),
+                           t_final=9.0, gait=BEST_SINUSOIDAL_GAIT, raise_on_failure=False)
+        assert res.success and res.failures == 0
+        logs[interval] = np.array(res.info["plant_velocity_gradient"])
+    assert logs[math.inf].shape == (3, 4)
+    np.testing.assert_array_equal(logs[math.inf], logs[math.inf][:1].repeat(3, axis=0))
+    np.testing.assert_array_equal(logs[0.0][0], logs[math.inf][0])
+    assert np.all(np.abs(logs[0.0][1:] - logs[0.0][0]).max(axis=1) > 0)
+
+
 def test_gait_settings_are_checked():
     with pytest.raises(ValueError, match="modifiers"):
         GaitMpcSettings(modifiers="second-order")
@@ -141,6 +159,8 @@ def test_gait_settings_are_checked():
         GaitMpcSettings(proximal="0.05")
     with pytest.raises(ValueError, match="power_backoff"):
         GaitMpcSettings(power_backoff=-0.1)
+    with pytest.raises(ValueError, match="gradient_interval"):
+        GaitMpcSettings(gradient_interval=-1.0)
 
 
 def test_command_gait_decision_json(tmp_path, capsys):

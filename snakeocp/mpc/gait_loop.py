@@ -179,6 +179,7 @@ class _GaitLoop:
                                     "P_m", "g_v", "g_P")}
         self.phase, self.t = 0.0, 0.0
         self.fallback_power = None       # the power map's plant values before a measurement
+        self.gradient = None             # (t, g_v, g_P) of the last gradient fit
 
     def _measure(self, x):
         """The plant's period means over the last gait period, and its gradients."""
@@ -193,11 +194,12 @@ class _GaitLoop:
             P_m = float(np.trapezoid(P[m], t[m]) / (t[m][-1] - t[m][0]))
         else:                     # the start's transient: the plant's steady response
             v_m, P_m = plant_gait_response(self.plant, th, x, self.phase, self.pp, s)
-        if s.modifiers == "first-order":
-            g_v, g_P = plant_gait_gradient(self.plant, th, x, self.phase, self.pp, s)
-        else:
-            g_v = g_P = None
-        return v_m, P_m, g_v, g_P
+        if s.modifiers != "first-order":
+            return v_m, P_m, None, None
+        if self.gradient is None or self.t - self.gradient[0] >= s.gradient_interval - 1e-9:
+            self.gradient = (self.t, *plant_gait_gradient(self.plant, th, x, self.phase,
+                                                          self.pp, s))
+        return v_m, P_m, self.gradient[1], self.gradient[2]
 
     def _modifiers(self, x, v_m, P_m, g_v, g_P) -> None:
         lay, P, s = self.lay, self.P, self.settings

@@ -88,6 +88,8 @@ class GaitMpcSettings:
             ``"zeroth-order"`` (the plant's values, the predictor's gradients) or
             ``"none"`` (the predictor alone, the power in plant watts through the
             power map fitted at the start).
+        gradient_interval: the plant's gradients are fitted again after this many
+            seconds [s] (0: at every update; ``math.inf``: once, at the start).
         fd_step: the central-difference steps of the plant's gradients, per entry
             of ``theta`` (rad, rad/s, rad, rad).
         fd_periods: gait periods of each plant run of the gradient (means over the
@@ -111,6 +113,7 @@ class GaitMpcSettings:
     trust_region: float = 0.2
     proximal: float = 0.05
     modifiers: str = "first-order"
+    gradient_interval: float = 0.0
     fd_step: tuple = (math.radians(0.5), math.radians(1.0), math.radians(0.5),
                       math.radians(0.5))
     fd_periods: int = 5
@@ -124,6 +127,8 @@ class GaitMpcSettings:
         for name in ("interval", "horizon", "step", "power_budget", "trust_region",
                      "proximal", "tol"):
             _check_positive(name, getattr(self, name))
+        if not (self.gradient_interval >= 0):
+            raise ValueError(f"gradient_interval must be >= 0 s, got {self.gradient_interval!r}")
         if not self.tol < 1:
             raise ValueError(f"tol must be in (0, 1), got {self.tol!r}")
         if not 0 <= self.power_backoff < 0.5:
@@ -168,7 +173,11 @@ class GaitMpcSettings:
                 "power_budget": self.power_budget, "power_backoff": self.power_backoff,
                 "scale": list(self.scale),
                 "trust_region": self.trust_region, "proximal": self.proximal,
-                "modifiers": self.modifiers, "fd_step": list(self.fd_step),
+                "modifiers": self.modifiers,
+                # None: once, at the start (JSON has no infinity)
+                "gradient_interval": (self.gradient_interval
+                                      if math.isfinite(self.gradient_interval) else None),
+                "fd_step": list(self.fd_step),
                 "fd_periods": self.fd_periods,
                 "frequency_bounds": list(self.frequency_bounds),
                 "phase_shift_bounds": list(self.phase_shift_bounds),
