@@ -115,7 +115,8 @@ def test_nan_stops_the_run_in_words_and_keeps_the_samples_before(cache):
 def test_calls_resumed_after_the_evaluation_budget_give_the_same_numbers(cache,
                                                                         monkeypatch):
     """The run returns to Python every EVALUATIONS_PER_CALL evaluations (for Ctrl-C);
-    resuming continues the same steps: bit-identical to one call."""
+    resuming continues the same steps: bit-identical to one call, and the count of
+    steps towards max_steps goes on."""
     grid = np.linspace(0.01, 5.0, 500)
     F = native.ode_integrator("osc", _oscillator(), grid, 1e-9, 1e-9, 10000)
     one, _, s1 = F.run([1.0, 0.0], [7.0, 0.05])
@@ -123,6 +124,10 @@ def test_calls_resumed_after_the_evaluation_budget_give_the_same_numbers(cache,
     many, error, s2 = F.run([1.0, 0.0], [7.0, 0.05])
     assert error is None and s2["n_steps"] == s1["n_steps"]
     assert np.array_equal(one, many)
+    # max_steps counts on across calls (before: reset by each, a blow-up ran for ever)
+    F = native.ode_integrator("osc", _oscillator(), grid[-1:], 1e-9, 1e-9, 20)
+    xs, error, stats = F.run([1.0, 0.0], [7.0, 0.05])
+    assert "TOO_MUCH_WORK" in str(error) and stats["n_steps"] == 20 and len(xs) == 0
 
 
 @pytest.mark.parametrize("name", ["control-oriented", "complex"])

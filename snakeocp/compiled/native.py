@@ -147,7 +147,9 @@ static double first_step(rk_ctx* c, double t, double hmax, const double* x, doub
 
 /* Integrate from *t_io, x_io to grid[n_out - 1], writing the state at each grid
    time into xout (row by row); *h_io: step to try (0: estimate it), the next step
-   on return. counters += [steps, accepted, rejected, evaluations]. Returns DONE,
+   on return. counters += [steps, accepted, rejected, evaluations]; counters[4]: steps
+   since the last output time (in and out, so that a resumed call goes on counting
+   towards max_steps). Returns DONE,
    BUDGET (max_fev evaluations used: call again from *t_io with the grid times not
    reached) or a failure code; *reached: grid times written. */
 int snake_dop853(double* t_io, double* x_io, double* h_io, const double* p, int n_out,
@@ -157,7 +159,8 @@ int snake_dop853(double* t_io, double* x_io, double* h_io, const double* p, int 
     casadi_int *iw = malloc(sizeof(casadi_int) * (@SZ_IW@ + 1));
     double *K[13], *x, *y, *xnew, *tmp, t = *t_io, h = *h_io, err, fac, gap;
     double err_old = 1e-4;
-    long long since_output = 0; int k = 0, status = DONE, i, hit, rejected = 0, bad = 0;
+    long long since_output = counters[4]; int k = 0, status = DONE, i, hit, rejected = 0;
+    int bad = 0;
     rk_ctx c;
     if (!mem || !iw) { free(mem); free(iw); *reached = 0; return NO_MEMORY; }
     for (i = 0; i < 13; ++i) K[i] = mem + i * NX;
@@ -207,7 +210,7 @@ int snake_dop853(double* t_io, double* x_io, double* h_io, const double* p, int 
     }
     *t_io = t; *h_io = h; *reached = k;
     memcpy(x_io, x, sizeof(double) * NX);
-    counters[3] += c.nfev;
+    counters[3] += c.nfev; counters[4] = since_output;
     free(mem); free(iw);
     return status;
 }
@@ -320,7 +323,7 @@ class NativeIntegrator:
         par = np.ascontiguousarray(p, dtype=float).ravel()
         xs = np.full((n_out, self.n_x), np.nan)
         t, h = ctypes.c_double(0.0), ctypes.c_double(0.0)
-        counters = (ctypes.c_longlong * 4)()
+        counters = (ctypes.c_longlong * 5)()
         reached, done, code = ctypes.c_int(0), 0, 1
         error = None
         try:
@@ -340,7 +343,7 @@ class NativeIntegrator:
             error = RuntimeError("dop853 interrupted")
         if error is None and code > 1:
             error = RuntimeError(f"dop853 failed at t = {t.value:.6g}: {_CODES[code]}")
-        stats = dict(zip(("n_steps", "n_accepted", "n_rejected", "n_fev"), list(counters)))
+        stats = dict(zip(("n_steps", "n_accepted", "n_rejected", "n_fev"), list(counters)[:4]))
         return xs[:done], error, stats
 
 
