@@ -77,7 +77,7 @@ def _erf(x):
 
 
 class _Batched:
-    def __init__(self, f: ca.Function, identity: str | None = None):
+    def __init__(self, f: ca.Function, known_as: str | None = None):
         from . import compiled
 
         self.f = f
@@ -85,7 +85,7 @@ class _Batched:
         self._fn = None
         self._maps: dict = {}
         if compiled.enabled():
-            g = compiled.compile_function(f, with_jacobian=False, identity=identity)
+            g = compiled.compile_function(f, with_jacobian=False, known_as=known_as)
             if g is not f:                  # compiled C, mapped over the samples
                 self.f = g
                 return
@@ -152,12 +152,12 @@ class _Batched:
 CHUNK = 512
 
 
-def batch_function(f: ca.Function, identity: str | None = None) -> _Batched:
+def batch_function(f: ca.Function, known_as: str | None = None) -> _Batched:
     """A callable evaluating ``f`` at ``k`` samples: ``g(*inputs, k=k)``.
 
     Args:
         f: the CasADi Function (SX-based), evaluated column by column.
-        identity: what determines ``f``, for the key of its compiled library (see
-            :func:`snakeocp.compiled.compile_function`); None: its serialised graph.
+        known_as: a string that determines ``f``, under which its compiled library's
+            key is remembered (see :func:`snakeocp.compiled.compile_function`).
     """
-    return _Batched(f, identity)
+    return _Batched(f, known_as)

@@ -347,7 +347,7 @@ def _make_trajectory(model, gait, controller, t, x, p, stats, status, message,
     fns = closed_loop_functions(model, controller.kind)
     k = t.size
     u_batch = model.cached(("u_batch", controller.kind), lambda: batch_function(
-        fns["u"], identity=graph_identity(model, f"closed_loop {controller.kind} u")))
+        fns["u"], known_as=graph_identity(model, f"closed_loop {controller.kind} u")))
     G = gait_parameter_matrix(gait, controller, model.n_links, t)
     u = u_batch(t[None, :], x.T, G, p, k=k)[0].T
     out = model.evaluate_outputs(x, u, p)

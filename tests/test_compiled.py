@@ -385,14 +385,46 @@ def test_a_big_source_is_built_quick_and_optimised_in_the_background(cache, monk
         ["-O1"]]
 
 
-def test_a_given_identity_keys_the_entry_in_place_of_the_serialised_graph(cache):
-    """compile_function(identity=...): the same identity loads the entry built for
-    it, another identity gets its own; the library computes ``f``."""
+def test_a_known_function_is_serialised_once_and_keeps_its_key(cache, monkeypatch):
+    """compile_function(known_as=...): the digest of the serialisation (the entry's
+    key) is kept under that name, so the next call does not serialise the Function;
+    under a new name (a new package version) the same Function loads the same
+    library; a changed Function gets its own; a damaged record is made again."""
     f = _function()
-    g = compiled.compile_function(f, identity="demo graph\noutputs")
-    compiled.compile_function(f, identity="demo graph\noutputs")
-    compiled.compile_function(f, identity="other graph\noutputs")
-    assert [r.action for r in compiled.REPORTS] == ["compiled", "loaded", "compiled"]
-    assert compiled.cache_info()["entries"] == 2
+    g = compiled.compile_function(f, known_as="v1\nf")
+    (record,) = cache.glob("f_test-*.serial")
+    serialised = []
+    plain = ca.Function.serialize
+    monkeypatch.setattr(ca.Function, "serialize",
+                        lambda self, *a: serialised.append(self.name()) or plain(self, *a))
+    compiled.compile_function(f, known_as="v1\nf")
+    assert serialised == []
+    compiled.compile_function(f, known_as="v2\nf")
+    compiled.compile_function(_function(scale=2.0), known_as="v3\nf")
+    record.write_text("not a digest")
+    compiled.compile_function(f, known_as="v1\nf")
+    assert [r.action for r in compiled.REPORTS] == ["compiled", "loaded", "loaded", "compiled",
+                                                   "loaded"]
+    assert serialised == ["f_test"] * 3 and len(record.read_text().strip()) == 64
     x, p = np.array([0.3, -0.2, 0.5, 0.1]), np.array([0.7, -1.1])
     assert np.allclose(np.array(g(x, p)), np.array(f(x, p)), rtol=1e-12, atol=0)
+
+
+def test_an_entry_damaged_after_it_was_loaded_is_checked_again(cache):
+    """entry_ok skips the hash of a library it found whole in this process only while
+    its files keep their size, time and inode: rewritten in place since (here with a
+    time one second later), the entry is checked in full and rebuilt."""
+    import os
+
+    f = _function()
+    compiled.compile_function(f)
+    compiled.compile_function(f)                        # found whole: remembered
+    lib = next(cache.glob("*.so"))
+    data = bytearray(lib.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    st = lib.stat()
+    lib.write_bytes(bytes(data))
+    os.utime(lib, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))
+    compiled.compile_function(f)
+    assert [r.action for r in compiled.REPORTS] == ["compiled", "loaded", "compiled"]
+    assert json.loads(lib.with_suffix(".json").read_text())["sha256"] == _common.sha256_file(lib)

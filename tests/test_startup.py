@@ -177,10 +177,11 @@ def test_no_command_imports_plots_frames_or_scipy_to_start():
 
 
 def test_trajectory_functions_are_keyed_by_the_stored_graph(tmp_path, monkeypatch):
-    """After a simulation on a model made by make_model, the actuator Function was
-    compiled under the stored graph's identity (models._store.graph_identity), never
-    serialised for its cache key (5 ms for the complex model's); its values agree
-    with the VM's; two link counts, two controller kinds, and a model made with
+    """A simulation on a model made by make_model, after a first one (as in an
+    earlier process), does not serialise the actuator Function for its library's
+    key (5 ms for the complex model's): the key is remembered under the stored
+    graph's identity (models._store.graph_identity); its values agree with the
+    VM's; two link counts, two controller kinds, and a model made with
     compilation off, do not share an identity."""
     import casadi as ca
     import numpy as np
@@ -210,6 +211,8 @@ def test_trajectory_functions_are_keyed_by_the_stored_graph(tmp_path, monkeypatc
         vm_model = make_model("complex", paper_params("complex", 3))
         vm = simulate(vm_model, gait, JointPD(), timepts=t)
         compiled.set_enabled(True)
+        simulate(make_model("complex", paper_params("complex", 3)), gait, JointPD(),
+                 timepts=t)                              # the first run
         model = make_model("complex", paper_params("complex", 3))
         other = make_model("complex", paper_params("complex", 4))
         monkeypatch.setattr(ca.Function, "serialize", spy)

@@ -105,7 +105,8 @@ def clear_cache(folder: str | os.PathLike | None = None) -> int:
     n = 0
     if folder.is_dir():
         for path in folder.iterdir():
-            if (path.suffix in (".so", ".json", ".lock", ".graph", ".casadi", ".seen", ".c")
+            if (path.suffix in (".so", ".json", ".lock", ".graph", ".casadi", ".seen", ".c",
+                                ".serial")
                     and path.is_file()):
                 path.unlink()
                 n += 1

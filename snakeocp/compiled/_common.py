@@ -130,14 +130,32 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+#: entries found whole in this process, with the (size, mtime, inode) of their two
+#: files then: the same library, asked for again (an integrator's DAE once per
+#: output grid), is not read and hashed again. Its code is loaded in the process
+#: already (dlopen gives the loaded copy for the same file); a file replaced or
+#: rewritten since has other stamps and is checked in full
+_WHOLE: dict[tuple, tuple] = {}
+
+
+def _stamps(*paths: Path) -> tuple:
+    return tuple((st.st_size, st.st_mtime_ns, st.st_ino) for st in map(os.stat, paths))
+
+
 def entry_ok(lib: Path, meta: Path, key: str) -> bool:
     """True when the entry is complete and its library is the one recorded."""
     try:
+        stamps = _stamps(lib, meta)
+        if _WHOLE.get((str(lib), key)) == stamps:
+            return True
         info = json.loads(meta.read_text())
-        return (info.get("key") == key and info.get("format") == FORMAT
-                and lib.is_file() and info.get("sha256") == sha256_file(lib))
+        ok = (info.get("key") == key and info.get("format") == FORMAT
+              and lib.is_file() and info.get("sha256") == sha256_file(lib))
     except (OSError, ValueError, AttributeError):
         return False
+    if ok:
+        _WHOLE[(str(lib), key)] = stamps
+    return ok
 
 
 @contextlib.contextmanager

@@ -8,14 +8,15 @@ from pathlib import Path
 
 import casadi as ca
 
-from ._common import REPORTS, CompileReport, c_source, cached_library, enabled, fallback
+from ._common import (REPORTS, CompileReport, c_source, cache_dir, cached_library, enabled,
+                      fallback)
 
 __all__ = ["compile_function", "compile_library"]
 
 
 def compile_function(f: ca.Function, *, with_jacobian: bool = True,
                      folder: str | os.PathLike | None = None,
-                     identity: str | None = None) -> ca.Function:
+                     known_as: str | None = None) -> ca.Function:
     """A compiled copy of ``f`` from the disk cache (built on first use), or ``f``.
 
     Args:
@@ -23,11 +24,14 @@ def compile_function(f: ca.Function, *, with_jacobian: bool = True,
         with_jacobian: also compile ``f.jacobian()`` into the same library, so that
             solvers that differentiate ``f`` (IDAS, IPOPT) run compiled code too.
         folder: cache folder (default :func:`cache_dir`).
-        identity: what determines ``f`` when the caller knows it, for the cache key
-            in place of ``f.serialize()`` (5 ms for the complex model's actuator
-            function): e.g. :meth:`snakeocp.models.Model.graph_identity` for a
-            Function derived from a stored model graph. It must change whenever
-            ``f`` could; None: the serialised graph.
+        known_as: a string that determines ``f`` (it must change whenever ``f``
+            could), e.g. :func:`snakeocp.models._store.graph_identity` for a
+            Function derived from a stored model graph. The digest of ``f``'s
+            serialisation, the entry's key, is then kept in the cache under it
+            (``NAME-K.serial``), so later processes do not serialise ``f`` (5 ms
+            for the complex model's actuator function); the key itself stays the
+            digest of the graph, so a new package version reuses the library.
+            None: ``f`` is serialised for its key.
 
     Returns:
         An external Function with the same name, inputs and outputs as ``f``; or
@@ -37,9 +41,11 @@ def compile_function(f: ca.Function, *, with_jacobian: bool = True,
     if not enabled():
         return f
     t0 = time.perf_counter()
+    folder = Path(folder) if folder is not None else cache_dir()
     # the serialised graph identifies the Function (and is far cheaper to make
     # than its C source, which is generated only when the entry is built)
-    key = f.serialize() if identity is None else f"given: {identity}"
+    key = (f.serialize() if known_as is None else
+           f"serialised, sha256 {_serial_digest(f, known_as, folder)}")
     lib, action = cached_library(f.name(), key, lambda: c_source(f, with_jacobian),
                                   {"jacobian": with_jacobian}, folder)
     if lib is None:
@@ -50,6 +56,30 @@ def compile_function(f: ca.Function, *, with_jacobian: bool = True,
         return fallback(f, f"loading {lib.name} failed: {err}", t0)
     REPORTS.append(CompileReport(f.name(), action, time.perf_counter() - t0, str(lib)))
     return out
+
+
+def _serial_digest(f: ca.Function, known_as: str, folder: Path) -> str:
+    """SHA-256 of ``f.serialize()``, kept in ``folder`` under ``known_as`` (a file
+    that is missing, unreadable or not a digest is made again)."""
+    import hashlib
+
+    tag = hashlib.sha256(known_as.encode()).hexdigest()[:32]
+    path = folder / f"{f.name()}-{tag}.serial"
+    try:
+        digest = path.read_text().strip()
+        if len(digest) == 64 and all(c in "0123456789abcdef" for c in digest):
+            return digest
+    except (OSError, UnicodeDecodeError):
+        pass
+    digest = hashlib.sha256(f.serialize().encode()).hexdigest()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}")
+        tmp.write_text(digest + "\n")
+        os.replace(tmp, path)
+    except OSError:
+        pass                        # a read-only cache: serialised again next time
+    return digest
 
 
 def compile_library(name: str, identity: str, write_source, *,

@@ -91,13 +91,13 @@ def from_record(functions: dict, data: dict, default_params) -> Model:
 
 def graph_identity(model: Model, what: str) -> str | None:
     """What identifies the Function ``what`` derived from ``model``'s graph by this
-    version of the package, for the key of its compiled library in place of the
-    serialised Function (:func:`snakeocp.compiled.compile_function`; serialising
-    the complex model's actuator function takes 5 ms): the name of the stored
-    graph the model was read from or stored as (its digest covers the model's
-    name, links and options, the package's source and CasADi's version) and
-    ``what``; None for a model not made by :func:`snakeocp.models.make_model`
-    with compilation on.
+    version of the package: the name under which its compiled library's key is
+    remembered (``known_as`` of :func:`snakeocp.compiled.compile_function`;
+    serialising the complex model's actuator function for it takes 5 ms). It is
+    the name of the stored graph the model was read from or stored as (its digest
+    covers the model's name, links and options, the package's source and CasADi's
+    version) and ``what``; None for a model not made by
+    :func:`snakeocp.models.make_model` with compilation on.
 
     Args:
         model: the model.
