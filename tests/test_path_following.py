@@ -352,10 +352,13 @@ def fitted_schedule():
     "eel",
     pytest.param("lateral", marks=pytest.mark.xfail(
         strict=True, reason="measured with the default schedule: the control-oriented "
-        "model converges in 27.05 s, the complex one in 18.4 s (1.47x), with the "
-        "scheduled speed 4 % low (0.235 vs 0.246 m/s); scaling the schedule's "
-        "lambda_1/(1+lambda_3) by 1/4..4 gives 32.7..26.2 s, its turning gain by "
-        "1.2..2 gives 35..45 s (docs/path-following.md)"))])
+        "model converges in 27.05 s, the complex one in 18.4 s (1.47x); from a steadily "
+        "swimming start 24.05 s against 16.15 s (1.49x), so not the start from rest. "
+        "The sideslip in a turn has the opposite sign (complex -0.84, control-oriented "
+        "+0.56 rad per rad of phi_0; eq. (40) keeps it positive for any positive "
+        "coefficients), which makes the complex loop's slowest pair oscillate 5x more "
+        "(test_the_sideslip_explains_the_two_models_path_following_loops; "
+        "docs/path-following.md, section 9)"))])
 def test_calibrated_control_oriented_converges_within_20_percent_of_the_complex_model(
         setups, fitted_schedule, pattern):
     """Issue 13: with the calibrated file (gait schedule at the commanded gait, phi_0
@@ -370,6 +373,56 @@ def test_calibrated_control_oriented_converges_within_20_percent_of_the_complex_
                                            schedule=fitted_schedule), 250.0)
     assert tc is not None and tc_co is not None
     assert abs(tc_co - tc) <= 0.2 * tc
+
+
+def _slowest_floquet_rate(setup, periods=40):
+    """log(mu)/T of the slowest nontrivial Floquet pair of the converged LOS orbit
+    (imaginary part >= 0) and the along-path speed of the orbit."""
+    from snakeocp.guidance import find_path_orbit
+    from snakeocp.guidance.experiments import run_setup
+
+    T = setup.gait.period
+    res = run_setup(setup, t_final=periods * T, dt=T / 60)
+    y = np.concatenate([res.trajectory.x[-1], res.outer_states[-1]])
+    orbit = find_path_orbit(setup.model, setup.gait, setup.law, params=setup.params,
+                            controller=setup.controller, initial=y)
+    mu = next(f for f in orbit.floquet if not f["trivial"])
+    return np.log(complex(mu["real"], abs(mu["imag"]))) / T, orbit.advance_per_period / T
+
+
+@pytest.mark.slow
+def test_the_sideslip_explains_the_two_models_path_following_loops(setups, fitted_schedule):
+    """Lateral 30 deg, LOS: with the schedule's (40f) coefficients (a, b) for both, the
+    linear loop (L5)/(H1)/(41) with each model's own sideslip and along-path speed
+    gives each model's slowest Floquet pair to 0.005 1/s (measured: complex -0.1425
+    +- 0.0563i against -0.1435 +- 0.0549i, control-oriented -0.1364 +- 0.0111i
+    against -0.1362 +- 0.0119i). The steady turns agree (turning rate per offset within
+    3 %), the sideslips do not: the complex model's CM moves out of the turn, the
+    control-oriented model's into it, and with the control-oriented sideslip the linear
+    loop misses the complex pair by more than 0.02 1/s."""
+    from snakeocp.guidance import linear_los_poles, turning_coefficients, turning_response
+    from snakeocp.guidance.experiments import path_following_setup
+
+    co = path_following_setup("control-oriented", pattern="lateral", schedule=fitted_schedule)
+    cx = setups("complex", "lateral")
+    a, b = turning_coefficients(co.params, offset_map=co.law.offset_map)
+    turns = {}
+    for s in (cx, co):
+        turns[s is co] = turning_response(s.model, s.gait, s.controller, s.params,
+                                          offset_map=s.law.offset_map)
+    assert turns[True].turn_rate_per_offset == pytest.approx(
+        turns[False].turn_rate_per_offset, rel=0.03)
+    assert turns[False].sideslip_per_offset < -0.5 and turns[True].sideslip_per_offset > 0.3
+
+    def linear(s, slip, speed):
+        z = linear_los_poles(a, b, speed, s.law, sideslip=slip, controller=s.controller)[0]
+        return complex(z.real, abs(z.imag))
+
+    for s in (cx, co):
+        rate, speed = _slowest_floquet_rate(s)
+        assert abs(linear(s, turns[s is co].sideslip_per_offset, speed) - rate) < 0.005
+        if s is cx:
+            assert abs(linear(s, turns[True].sideslip_per_offset, speed) - rate) > 0.02
 
 
 def test_a_paper_schedule_reproduces_the_plain_follow_path_run(tmp_path, capsys):

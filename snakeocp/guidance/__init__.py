@@ -8,7 +8,10 @@
 * :mod:`~snakeocp.guidance.follow`: the run with waypoint events
   (:func:`follow_path`, :class:`PathFollowingResult`);
 * :mod:`~snakeocp.guidance.stability`: the converged orbit on a straight path
-  and its Floquet multipliers.
+  and its Floquet multipliers;
+* :mod:`~snakeocp.guidance.linear`: the linearised LOS loop with the joint PD and
+  the sideslip, and a plant's steady turning response
+  (:func:`linear_los_poles`, :func:`turning_response`).
 
 The outer loop itself is :mod:`snakeocp.closedloop.outer`. See
 docs/path-following.md.
@@ -21,6 +24,7 @@ from .result import CONVERGENCE_THRESHOLD, PathFollowingResult, convergence_time
 from .laws import (DEFAULT_OFFSET_LIMIT, HeadingController, LineOfSight,
                    heading_rate_expression, turning_coefficients, wrap_angle)
 from .paths import Path, PathError, load_path
+from .linear import TurningResponse, linear_los_matrix, linear_los_poles, turning_response
 from .stability import (PathOrbit, PathOrbitError, find_path_orbit,
                         path_monodromy_finite_difference, path_period_map)
 
@@ -31,4 +35,5 @@ __all__ = ["Path", "PathError", "load_path", "LineOfSight", "HeadingController",
            "PathFollowingResult", "PathFollowingError", "check_headway",
            "convergence_time", "period_mean", "start_state", "CONVERGENCE_THRESHOLD",
            "PathOrbit", "PathOrbitError", "find_path_orbit", "path_period_map",
-           "path_monodromy_finite_difference"]
+           "path_monodromy_finite_difference", "TurningResponse", "turning_response",
+           "linear_los_matrix", "linear_los_poles"]

@@ -147,16 +147,21 @@ class HeadingController:
                       else np.tanh(raw / lim))
 
 
-def turning_coefficients(coefficients: ControlOrientedParams | None = None):
+def turning_coefficients(coefficients: ControlOrientedParams | None = None,
+                         offset_map: float | None = None):
     """``(a, b)`` of the averaged turning dynamics (H1), ``theta'' = -a theta' +
     b v_t phi_0`` with ``phi_0`` in revolute-equivalent rad: ``a = lambda_1 / (1 +
     lambda_3)`` [1/s], ``b = lambda_2 kappa / (1 + lambda_3)`` [1/(m s) per m/s].
 
     Args:
         coefficients: the control-oriented coefficients (default the paper's).
+        offset_map: ``kappa`` [m/rad], the control-oriented offset per radian of
+            phi_0 (a gait schedule's amplitude map); None: the paper's 0.043 m per
+            13.9 deg.
     """
     c = coefficients or ControlOrientedParams.paper()
-    kappa = REVOLUTE.equivalent_amplitude(1.0, PRISMATIC)        # m per rad
+    kappa = (REVOLUTE.equivalent_amplitude(1.0, PRISMATIC) if offset_map is None
+             else float(offset_map))                              # m per rad
     return c.lambda_1 / (1 + c.lambda_3), c.lambda_2 * kappa / (1 + c.lambda_3)
 
 
