@@ -129,7 +129,10 @@ class _Batched:
         """``f`` (dense outputs) mapped over chunks of CHUNK samples and evaluated on
         numpy memory through the map's buffer: the same numbers as one map of ``k``
         called with DM arguments, without converting (n, 4001) matrices to DM and
-        back (3-10x the evaluation itself) or building a map of ``k`` (6 ms).
+        back (3-10x the evaluation itself) or building a map of ``k`` (building a map
+        costs about 1 us per sample and Function in every process). The last chunk
+        is padded with copies of the last sample, so one map of CHUNK serves every
+        chunk (each sample is evaluated on its own: the padding changes nothing).
 
         Args:
             inputs: ``(nnz_i, k)`` arrays.
@@ -137,19 +140,31 @@ class _Batched:
         """
         rows = [np.ascontiguousarray(a.T) for a in inputs]      # one sample per row
         outs = [np.empty((k, self.f.nnz_out(j))) for j in range(self.f.n_out())]
-        for start in range(0, k, CHUNK):
-            stop = min(start + CHUNK, k)
-            buf, evaluate = self._mapped(stop - start).buffer()
-            for i, a in enumerate(rows):
-                buf.set_arg(i, memoryview(a[start:stop]))
-            for j, o in enumerate(outs):
-                buf.set_res(j, memoryview(o[start:stop]))
+        size = min(CHUNK, k)
+        buf, evaluate = self._mapped(size).buffer()
+        for start in range(0, k, size):
+            stop = min(start + size, k)
+            if stop - start < size:            # the last chunk, padded
+                pad = size - (stop - start)
+                args = [np.concatenate([a[start:stop], np.repeat(a[-1:], pad, axis=0)])
+                        for a in rows]
+                res = [np.empty((size, o.shape[1])) for o in outs]
+            else:
+                args = [a[start:stop] for a in rows]
+                res = [o[start:stop] for o in outs]
+            for i, a in enumerate(args):
+                buf.set_arg(i, memoryview(a))
+            for j, o in enumerate(res):
+                buf.set_res(j, memoryview(o))
             evaluate()
+            if stop - start < size:
+                for o, r in zip(outs, res):
+                    o[start:stop] = r[:stop - start]
         return [np.ascontiguousarray(o.T) for o in outs]
 
 
 #: samples per mapped call of :meth:`_Batched._evaluate_chunks`
-CHUNK = 512
+CHUNK = 128
 
 
 def batch_function(f: ca.Function, known_as: str | None = None) -> _Batched:

@@ -75,7 +75,7 @@ def test_batched_map_through_buffers_gives_the_map_call():
                    ca.horzcat(0, x[2], 4))
     f = ca.Function("f", [x, p], [ca.solve(A, x), ca.sin(x[0]) * p[1], ca.vertcat(p, x)],
                     ["x", "p"], ["y", "s", "w"])
-    k = 1200                            # more than one chunk (CHUNK = 512)
+    k = 1200                            # more than one chunk (CHUNK = 128), a padded last
     rng = np.random.default_rng(7)
     X, P = rng.normal(size=(3, k)), rng.normal(size=2)
     batched = batch_function(f)
