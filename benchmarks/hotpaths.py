@@ -11,10 +11,13 @@ one temporary cache folder, so each side runs as a user runs it:
   periods per gait, 20 samples per period) on one worker; simulated seconds
   per wall second around ``run_sweep``, with ``SNAKEOCP_NO_COMPILE=1`` and
   compiled (cache warm: a first compiled process has compiled the DAE);
-* ``floquet``: ``find_periodic_orbit`` (Newton shooting with the monodromy
-  from forward sensitivities, tolerance 1e-11) at the Fig. 5 gait without
-  offsets, both models, the second call in the process (model and period map
-  built or loaded by the first);
+* ``floquet``: ``find_periodic_orbit`` (Newton shooting, IDAS at tolerance
+  1e-11) at the Fig. 5 gait without offsets, both models, the second call in
+  the process (model and period map built or loaded by the first). The
+  monodromy: IDAS's forward sensitivities on the VM; compiled, the reduced
+  closed loop's variational equations (control-oriented,
+  ``snakeocp.analysis.reduced_monodromy``) or adjoint sensitivities on the
+  compiled DAE (complex);
 * ``calibrate``: ``snakeocp calibrate --json`` (defaults: constant fit on
   ``--gait-set default``) as a whole process: VM, the first compiled run (cold
   cache: what compiling costs on top) and a warm compiled run.
