@@ -21,7 +21,10 @@ time is reported) and later uses load it.
   (bytecode cache on), interleaved so that each ratio compares runs under the same
   load: ``python -c "import numpy, casadi"`` (the floor),
   ``snakeocp simulate --scenario fig5 --model complex --json`` with a warm cache,
-  the same with ``--no-compile``, and the numpy baseline in a fresh process
+  the same with ``--t-final 1`` (the command's start-up without the 200 s run:
+  ``complex_fig5_startup_over_import_floor``), with ``--solver dop853`` at its
+  equal-accuracy tolerance (``..._whole_process_over_import_floor_dop853``) and
+  with ``--no-compile``, and the numpy baseline in a fresh process
   (``baseline_fig5.py``, RK45 at the equal-accuracy tolerance 1e-6).
 * ``command_startup``: ``snakeocp COMMAND --help`` for every command against the
   floor (what each command imports and parses).
@@ -244,17 +247,24 @@ def bench_command_startup(repeats: int, env: dict) -> dict:
             "over_import_floor": {k: v[0] / floor for k, v in rows.items() if k != "floor"}}
 
 
-def bench_startup(repeats: int, cache: Path) -> dict:
+def bench_startup(repeats: int, cache: Path, dop853_tol: float = 1e-5) -> dict:
+    """Whole processes of the Fig. 5 command against the import floor, interleaved
+    (see the module docstring); ``dop853_tol``: the tolerance of the DOP853 row."""
     env = user_environment(cache)
     py = sys.executable
     sim_cmd = [py, "-m", "snakeocp", "simulate", "--scenario", "fig5", "--model", "complex",
                "--json"]
+    dop853_cmd = sim_cmd + ["--solver", "dop853", "--rtol", f"{dop853_tol:g}", "--atol",
+                            f"{dop853_tol:g}"]
     _child_cpu()
     cold, _, _ = _run_process(sim_cmd, env)     # first run: graphs stored, VM integrators
     compiling, _, _ = _run_process(sim_cmd, env)  # second run: the DAE is compiled
+    _run_process(dop853_cmd, env)               # its library compiled
     rows = _interleaved({"floor": [py, "-c", "import numpy, casadi"], "warm": sim_cmd,
+                         "start_up": sim_cmd + ["--t-final", "1"], "dop853": dop853_cmd,
                          "no_compile": sim_cmd + ["--no-compile"]}, env, repeats)
     (floor, floor_cpu, _), (warm, warm_cpu, out_warm) = rows["floor"], rows["warm"]
+    (up, up_cpu, _), (dop, dop_cpu, out_dop) = rows["start_up"], rows["dop853"]
     vm, vm_cpu, out_vm = rows["no_compile"]
     params, sc = paper_params("complex"), paper_scenario("fig5", "complex")
     cfg = {"model": "complex", "rhs": _rhs_kwargs("complex", params, sc.gait, sc.controller),
@@ -268,13 +278,21 @@ def bench_startup(repeats: int, cache: Path) -> dict:
         os.unlink(fh.name)
     same = json.loads(out_warm)["final_position"] == json.loads(out_vm)["final_position"]
     return {"import_floor_s": floor, "cold_cache_s": cold, "compiling_run_s": compiling,
-            "warm_cache_s": warm, "no_compile_s": vm, "baseline_process_s": base,
+            "warm_cache_s": warm, "start_up_s": up, "dop853_s": dop, "dop853_tol": dop853_tol,
+            "no_compile_s": vm, "baseline_process_s": base,
             "import_floor_cpu_s": floor_cpu, "warm_cache_cpu_s": warm_cpu,
+            "start_up_cpu_s": up_cpu, "dop853_cpu_s": dop_cpu,
             "no_compile_cpu_s": vm_cpu, "load_average": list(os.getloadavg()),
             "compile_cost_s": compiling - vm, "same_result_as_no_compile": same,
+            "dop853_final_position": json.loads(out_dop)["final_position"],
             "complex_fig5_whole_process_over_import_floor": warm / floor,
             "complex_fig5_whole_process_over_import_floor_cpu": warm_cpu / floor_cpu,
+            "complex_fig5_startup_over_import_floor": up / floor,
+            "complex_fig5_startup_over_import_floor_cpu": up_cpu / floor_cpu,
+            "complex_fig5_whole_process_over_import_floor_dop853": dop / floor,
+            "complex_fig5_whole_process_over_import_floor_dop853_cpu": dop_cpu / floor_cpu,
             "complex_fig5_whole_process_speedup": base / warm,
+            "complex_fig5_whole_process_speedup_dop853": base / dop,
             "complex_fig5_whole_process_speedup_no_compile": base / vm}
 
 
@@ -320,6 +338,17 @@ def bench_sweep(n_per_axis: int) -> dict:
     return out
 
 
+#: the whole-process figures of :func:`bench_startup` copied to the top level
+STARTUP_KEYS = ("complex_fig5_whole_process_over_import_floor",
+                "complex_fig5_whole_process_over_import_floor_cpu",
+                "complex_fig5_startup_over_import_floor",
+                "complex_fig5_startup_over_import_floor_cpu",
+                "complex_fig5_whole_process_over_import_floor_dop853",
+                "complex_fig5_whole_process_over_import_floor_dop853_cpu",
+                "complex_fig5_whole_process_speedup",
+                "complex_fig5_whole_process_speedup_dop853")
+
+
 def run_fig5_and_startup(repeats: int, cache: Path) -> dict:
     """The Fig. 5 equal-accuracy ratios in process (both models) and the whole-process
     and per-command start-up figures, with the cache in ``cache``: a dict whose
@@ -360,10 +389,10 @@ def run_fig5_and_startup(repeats: int, cache: Path) -> dict:
                 f"({r['speedup_equal_accuracy_dop853']:.1f}x, CPU "
                 f"{r['speedup_equal_accuracy_dop853_cpu']:.1f}x); same result as the VM: "
                 f"{r['same_result_as_vm']}; load {r['load_average'][0]:.1f}")
-        s = bench_startup(max(repeats, 3), cache / "startup")
+        s = bench_startup(max(repeats, 3), cache / "startup",
+                          result["complex_fig5_inprocess"]["compiled_dop853"]["tol"])
         result["startup"] = s
-        for k in ("complex_fig5_whole_process_over_import_floor",
-                  "complex_fig5_whole_process_speedup"):
+        for k in STARTUP_KEYS:
             result[k] = s[k]
         say(f"whole process: floor {s['import_floor_s']:.3f} s, warm cache "
             f"{s['warm_cache_s']:.3f} s ({s['complex_fig5_whole_process_speedup']:.1f}x faster "
@@ -371,7 +400,12 @@ def run_fig5_and_startup(repeats: int, cache: Path) -> dict:
             f"{s['no_compile_s']:.3f} s, first run {s['cold_cache_s']:.1f} s, compiling run "
             f"{s['compiling_run_s']:.1f} s; warm / floor "
             f"{s['complex_fig5_whole_process_over_import_floor']:.2f} (CPU "
-            f"{s['complex_fig5_whole_process_over_import_floor_cpu']:.2f}); load "
+            f"{s['complex_fig5_whole_process_over_import_floor_cpu']:.2f}); start-up "
+            f"(--t-final 1) / floor {s['complex_fig5_startup_over_import_floor']:.2f} (CPU "
+            f"{s['complex_fig5_startup_over_import_floor_cpu']:.2f}); dop853 at "
+            f"{s['dop853_tol']:g} / floor "
+            f"{s['complex_fig5_whole_process_over_import_floor_dop853']:.2f} (CPU "
+            f"{s['complex_fig5_whole_process_over_import_floor_dop853_cpu']:.2f}); load "
             f"{s['load_average'][0]:.1f}")
         c = bench_command_startup(max(repeats, 3), user_environment(cache / "startup"))
         result["command_startup"] = c

@@ -563,8 +563,7 @@ def main(argv=None) -> int:
                   "control_oriented_fig5_speedup_equal_accuracy_cvodes",
                   "complex_fig5_speedup_equal_accuracy_dop853",
                   "control_oriented_fig5_speedup_equal_accuracy_dop853",
-                  "complex_fig5_whole_process_over_import_floor",
-                  "complex_fig5_whole_process_speedup"):
+                  *compiled_bench.STARTUP_KEYS):
             result[k] = cr[k]
         result["command_startup_over_import_floor"] = cr["command_startup"]["over_import_floor"]
 
