@@ -13,13 +13,16 @@ from snakeocp.calibration.schedule_fit import (RunSpec, calibrate_schedule, head
                                                training_design)
 
 
-def _known_schedule():
-    """A synthetic schedule: log-linear in the normalised gait parameters."""
+def _known_schedule(turn_drag: bool = False):
+    """A synthetic schedule: log-linear in the normalised gait parameters (with a
+    turn drag kappa, c_t (1 + kappa (phi_0/alpha)^2), where asked)."""
     s = Schedule.constant()
     lin = {"amplitude_map": (math.log(0.15), 0.20, -0.10, 0.0),
            "lambda_1_ratio": (math.log(2.0), 0.0, 0.30, 0.0),
            "turning_gain": (math.log(30.0), -0.10, 0.0, 0.20),
            "power_factor": (math.log(0.8), 0.10, 0.0, -0.05)}
+    if turn_drag:
+        lin["turn_drag"] = (math.log(3.0), 0.30, 0.0, -0.10)
     terms = ((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1))
     q = {pat: dict(s.quantities[pat]) for pat in PATTERNS}
     for pat in PATTERNS:
@@ -82,8 +85,28 @@ def test_heading_error_negative_control():
 def test_recovery_of_a_known_schedule():
     """Synthetic data from a known schedule: stage 1 + stage 2 recover k,
     lambda_1/(1+lambda_3), lambda_2/(1+lambda_3), the power factor at held-out
-    gaits, and the predictions of speed, heading and power to 1 %."""
-    known = _known_schedule()
+    gaits, and the predictions of speed, heading and power to 1 % (the fit's turn
+    drag, free, stays negligible: the data have none)."""
+    _check_recovery(_known_schedule(), ("amplitude_map", "lambda_1_ratio", "turning_gain",
+                                        "power_factor"))
+
+
+@pytest.mark.slow
+def test_recovery_of_a_known_schedule_with_turn_drag():
+    """The same with a turn drag in the known schedule: predictions to 1 % and the
+    map and power factor to 1 %; kappa acts only in the one 8 s turn at phi_0 =
+    0.2 alpha (c_t +12 %), so it and the turning time constant it trades against
+    are pinned less well (measured 5 % and 2.4 %)."""
+    fitted = _check_recovery(_known_schedule(turn_drag=True),
+                             ("amplitude_map", "turning_gain", "power_factor"))
+    for pat in PATTERNS:
+        point = GaitPoint.from_degrees(pat, 18, 120, 40)
+        got, want = fitted.values(point), _known_schedule(True).values(point)
+        assert got["turn_drag"] == pytest.approx(want["turn_drag"], rel=0.1)
+        assert got["lambda_1_ratio"] == pytest.approx(want["lambda_1_ratio"], rel=0.05)
+
+
+def _check_recovery(known, recovered):
     train = training_design(8, seed=3, corners=False, duration=24.0, turn=(12.0, 20.0, 0.2))
     held = [RunSpec(GaitPoint.from_degrees(pat, a, w, b), 24.0, ((12.0, 20.0, -0.22),),
                     f"held-{pat}-{i}")
@@ -99,8 +122,11 @@ def test_recovery_of_a_known_schedule():
         assert abs(row["paper"]["speed_error_percent"]) > 5.0
     for spec in held:
         want, got = known.values(spec.point), fitted.values(spec.point)
-        for q in ("amplitude_map", "lambda_1_ratio", "turning_gain", "power_factor"):
+        for q in recovered:
             assert got[q] == pytest.approx(want[q], rel=1e-2), q
+        if "turn_drag" not in want:
+            assert got["turn_drag"] < 0.2      # c_t +0.8 % at most in the turns
+    return fitted
 
 
 def test_complex_reference_path_runs_and_round_trips(tmp_path):
@@ -125,7 +151,7 @@ def test_simulate_with_schedule_file_reproduces_the_heldout_report(tmp_path, cap
     --offset-deg ...`` reproduces the calibration's own held-out numbers to 1e-6."""
     from snakeocp.cli import main
 
-    known = _known_schedule()
+    known = _known_schedule(turn_drag=True)     # so the run is split at the switches
     train = [RunSpec(GaitPoint.from_degrees(p, 20, 120, 40), 6.0, ((3.0, 5.0, 0.2),), f"t-{p}")
              for p in PATTERNS]
     held = [RunSpec(GaitPoint.from_degrees("lateral", 17, 110, 30), 12.0,
@@ -207,7 +233,8 @@ def test_training_turns_follow_the_issue():
 def test_stage1_simulation_agrees_with_the_model_simulator():
     """Stage 1's RK4 run of the reduced closed loop (joints in closed form, six body
     states) against the model's own IDAS run of the full closed loop, from rest
-    through two offset switches: heading within 0.05 deg, forward velocity within
+    through two offset switches, with a turn drag (c_t per sample interval there, per
+    offset segment in the IDAS run): heading within 0.05 deg, forward velocity within
     1e-3 m/s; a run with other turning values differs (negative control)."""
     from snakeocp.calibration.schedule_design import run_gait
     from snakeocp.calibration.schedule_stage1 import FREE, RunModel
@@ -218,14 +245,16 @@ def test_stage1_simulation_agrees_with_the_model_simulator():
     model = make_model("control-oriented", base)
     spec = RunSpec(GaitPoint.from_degrees("lateral", 25, 120, 30), 15.0,
                    ((3.0, 9.0, 0.22), (9.0, 12.0, -0.18)), "check")
-    k, ct, cn, mu, a, b = 0.12, 0.6, 3.0, 1.5, 2.5, 180.0
+    k, ct, cn, mu, a, b, kappa = 0.12, 0.6, 3.0, 1.5, 2.5, 180.0, 3.0
     run = RunModel(model, spec, base, FREE)
-    theta, v = run(np.log([k, ct, cn, mu, a, b]))
+    theta, v = run(np.log([k, ct, cn, mu, a, b, kappa]))
     p = base.replace(c_t=ct, c_n=ct + cn, mu_n=mu, lambda_1=a * 1.01, lambda_2=b * 1.01)
-    ref = run_gait(model, spec, p, k)
+    ref = run_gait(model, spec, p, k, kappa)
     assert np.allclose(run.t, ref.t, rtol=0, atol=1e-12)
     assert np.abs(theta - ref.heading).max() < math.radians(0.05)
     assert np.abs(v - ref.forward_velocity).max() < 1e-3
     assert np.ptp(ref.heading) > math.radians(20)                # it does turn
-    theta2, _ = run(np.log([k, ct, cn, mu, a, 1.2 * b]))
+    theta2, _ = run(np.log([k, ct, cn, mu, a, 1.2 * b, kappa]))
     assert np.abs(theta2 - ref.heading).max() > math.radians(2)
+    _, v3 = run(np.log([k, ct, cn, mu, a, b, 0.3 * kappa]))      # the drag acts
+    assert np.abs(v3 - ref.forward_velocity).max() > 5e-3

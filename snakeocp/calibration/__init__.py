@@ -9,7 +9,8 @@
   :mod:`.schedule_fit`: the gait-scheduled calibration (coefficients, amplitude
   map and power factor as smooth functions of the gait over an envelope);
   :mod:`.schedule_casadi`: a schedule as a CasADi Function of the gait (for the
-  gait optimisation).
+  gait optimisation); :mod:`.scheduled_run`: runs whose c_t depends on the
+  commanded offset (a schedule's turn drag).
 """
 
 from .data import GAIT_SETS, CalibrationData, GaitRun, GaitSpec, gait_set, generate_data
@@ -19,6 +20,7 @@ from .parameterisation import (ALPHA_REF, AMPLITUDE_MAP_MODES, COEFFICIENTS,
 from .schedule import ENVELOPE, EnvelopeWarning, GaitPoint, Schedule, ScheduledCoefficients
 from .schedule_casadi import schedule_function
 from .schedule_fit import calibrate_schedule
+from .scheduled_run import simulate_scheduled, turn_drag_expression, turn_drag_params
 from .shooting import FILTERS, CalibrationProblem, FitWeights
 
 __all__ = ["GAIT_SETS", "PAPER_AMPLITUDE_MAP", "CalibrationData", "GaitRun", "GaitSpec",
@@ -26,4 +28,5 @@ __all__ = ["GAIT_SETS", "PAPER_AMPLITUDE_MAP", "CalibrationData", "GaitRun", "Ga
            "DEFAULT_FREE", "FIT_OPTIONS", "FILTERS", "CalibrationProblem",
            "CalibrationResult", "FitWeights", "Parameterisation", "check_coefficients", "fit",
            "joint_amplitude", "ENVELOPE", "EnvelopeWarning", "GaitPoint", "Schedule",
-           "ScheduledCoefficients", "calibrate_schedule", "schedule_function"]
+           "ScheduledCoefficients", "calibrate_schedule", "schedule_function",
+           "simulate_scheduled", "turn_drag_expression", "turn_drag_params"]

@@ -18,7 +18,10 @@ depend smoothly on the gait ``(pattern, alpha, omega, beta)``:
 * ``power_factor``: complex-model actuator power per control-oriented actuator
   power (dimensionless), so that a power budget means the same watts in both;
 * ``c_t`` and ``c_n_excess = c_n - c_t`` (so ``c_n > c_t`` by construction)
-  and ``mu_n``.
+  and ``mu_n``;
+* optionally ``turn_drag``, kappa: in a turn c_t becomes ``c_t (1 + kappa
+  (phi_0/alpha)^2)`` (:mod:`.scheduled_run`), so that eq. (40) can slow down in
+  a turn as the complex model does; absent, kappa = 0.
 
 Every quantity ``q`` is ``exp(P_q(u))`` (positive by construction), ``P_q`` a
 polynomial of total degree 0 to 3 in the normalised gait parameters ``u =
@@ -41,11 +44,12 @@ import numpy as np
 from ..gaits import PATTERNS, Gait, OffsetSchedule
 from ..params import ControlOrientedParams
 from ..validity import EnvelopeWarning, check_schedule
+from .scheduled_run import turn_drag_params
 from .schedule_file import (is_schedule_file, read_table, schedule_from_dict,
                             schedule_to_dict, to_toml)
 
-__all__ = ["ENVELOPE", "ENVELOPE_FIXED", "QUANTITIES", "BOUNDS", "EnvelopeWarning",
-           "GaitPoint", "LogPolynomial", "Schedule", "ScheduledCoefficients",
+__all__ = ["ENVELOPE", "ENVELOPE_FIXED", "QUANTITIES", "OPTIONAL_QUANTITIES", "BOUNDS",
+           "EnvelopeWarning", "GaitPoint", "LogPolynomial", "Schedule", "ScheduledCoefficients",
            "normalise", "monomials", "is_schedule_file"]
 
 #: the gait envelope of the calibration, per pattern: (low, high) in degrees
@@ -61,6 +65,8 @@ GAIT_PARAMETERS = ("alpha", "omega", "beta")
 #: the scheduled quantities, in file order
 QUANTITIES = ("amplitude_map", "c_t", "c_n_excess", "mu_n", "lambda_1_ratio",
               "turning_gain", "power_factor")
+#: quantities a schedule may hold (absent: no effect)
+OPTIONAL_QUANTITIES = ("turn_drag",)
 
 #: bounds of every scheduled quantity, fixed before any fit: within a factor 30
 #: of the paper's value (the amplitude map: of 0.043 m / 13.9 deg; the power
@@ -76,6 +82,7 @@ _PAPER_VALUES = {
 #: bounds of the per-gait values, and of every scheduled quantity (the turning
 #: gain's follow from lambda_1's and lambda_2's)
 BOUNDS = {q: (v / 30.0, v * 30.0) for q, v in _PAPER_VALUES.items()}
+BOUNDS["turn_drag"] = (0.01, 300.0)
 BOUNDS["turning_gain"] = (BOUNDS["lambda_2_ratio"][0] / BOUNDS["lambda_1_ratio"][1],
                           BOUNDS["lambda_2_ratio"][1] / BOUNDS["lambda_1_ratio"][0])
 
@@ -229,6 +236,8 @@ class ScheduledCoefficients:
         power_factor: complex-model actuator power per control-oriented actuator
             power at this gait (multiply the control-oriented power by it).
         inside: the gait lies inside the envelope.
+        turn_drag: kappa of ``c_t (1 + kappa (phi_0/alpha)^2)`` (0: none); ``params``
+            are those of straight swimming (:meth:`params_at`).
     """
 
     gait: GaitPoint
@@ -236,6 +245,15 @@ class ScheduledCoefficients:
     amplitude_map: float
     power_factor: float
     inside: bool
+    turn_drag: float = 0.0
+
+    def params_at(self, ratio: float) -> ControlOrientedParams:
+        """The coefficients under the offset ``phi_0 = ratio * alpha``.
+
+        Args:
+            ratio: phi_0 / alpha (the same in both models).
+        """
+        return turn_drag_params(self.params, self.turn_drag, ratio)
 
     @property
     def joint_amplitude(self) -> float:
@@ -281,7 +299,7 @@ class Schedule:
             if pat not in self.quantities:
                 raise ValueError(f"a schedule needs every pattern {PATTERNS}; {pat!r} is missing")
             missing = set(QUANTITIES) - set(self.quantities[pat])
-            unknown = set(self.quantities[pat]) - set(QUANTITIES)
+            unknown = set(self.quantities[pat]) - set(QUANTITIES) - set(OPTIONAL_QUANTITIES)
             if missing or unknown:
                 raise ValueError(f"schedule for {pat!r}: missing {sorted(missing)}, unknown "
                                  f"{sorted(unknown)}; the quantities are {QUANTITIES}")
@@ -360,7 +378,7 @@ class Schedule:
             lambda_2=v["turning_gain"] * v["lambda_1_ratio"] * (1 + l3),
             lambda_3=l3)
         return ScheduledCoefficients(point, params, v["amplitude_map"], v["power_factor"],
-                                     inside)
+                                     inside, v.get("turn_drag", 0.0))
 
     def at_bounds(self, n_grid: int = 9, tol: float = 1e-6) -> list[str]:
         """Quantities that reach (or pass) their :data:`BOUNDS` on a grid over the
@@ -414,7 +432,8 @@ class Schedule:
         """
         parts = schedule_from_dict(d, source, quantities=QUANTITIES,
                                    fixed_keys=tuple(ENVELOPE_FIXED),
-                                   gait_parameters=GAIT_PARAMETERS)
+                                   gait_parameters=GAIT_PARAMETERS,
+                                   optional_quantities=OPTIONAL_QUANTITIES)
         q = {pat: {name: LogPolynomial(*tc) for name, tc in parts["quantities"][pat].items()}
              for pat in parts["quantities"]}
         return cls(q, parts["lambda_3"], parts["n_links"], parts["envelope"], parts["fixed"],

@@ -49,8 +49,11 @@ def schedule_function(schedule: Schedule, pattern: str, param_names) -> ca.Funct
     [rad], omega [rad/s], beta [rad]) and ``p``, a control-oriented parameter
     vector whose entries outside :data:`SCHEDULED_ENTRIES` are kept. Outputs: the
     map k [m/rad], the control-oriented amplitude ``k alpha`` [m], ``params``, the
-    parameter vector ``p`` with the scheduled coefficients, and the power factor (complex-model
-    watts per control-oriented watt).
+    parameter vector ``p`` with the scheduled coefficients (those of straight swimming),
+    the power factor (complex-model watts per control-oriented watt) and the turn
+    drag kappa (0 when the schedule has none): under an offset phi_0, c_t and c_n
+    grow by ``c_t kappa (phi_0/alpha)^2``
+    (:func:`~.scheduled_run.turn_drag_expression`).
 
     Args:
         schedule: the schedule.
@@ -78,7 +81,8 @@ def schedule_function(schedule: Schedule, pattern: str, param_names) -> ca.Funct
               "lambda_3": ca.SX(l3)}
     p_out = ca.vertcat(*[values.get(name, p[i]) for i, name in enumerate(param_names)])
     k = q["amplitude_map"]
+    kappa = q.get("turn_drag", ca.SX(0))
     return ca.Function("gait_schedule", [gait, p],
-                       [k, k * gait[0], p_out, q["power_factor"]],
+                       [k, k * gait[0], p_out, q["power_factor"], kappa],
                        ["gait", "p"], ["amplitude_map", "joint_amplitude", "params",
-                                       "power_factor"])
+                                       "power_factor", "turn_drag"])

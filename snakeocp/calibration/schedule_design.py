@@ -20,10 +20,12 @@ from ..gaits import PATTERNS, Gait, JointPD, OffsetSchedule
 from ..models import make_model
 from ..params import paper_params
 from ..simulate import simulate
+from .scheduled_run import simulate_scheduled
 from .schedule import ENVELOPE, ENVELOPE_FIXED, GAIT_PARAMETERS, GaitPoint
 
 __all__ = ["SETTLE", "SAMPLES_PER_PERIOD", "RunSpec", "Reference", "training_design",
-           "heldout_design", "reference_run", "run_gait", "period_mean", "heading_error"]
+           "heldout_design", "reference_run", "offset_ratio", "run_gait", "period_mean",
+           "heading_error"]
 
 #: runs are compared after this time [s] (the start-up transient of both models)
 SETTLE = 10.0
@@ -200,7 +202,7 @@ def _mean(t, y, window) -> float:
     return float(np.trapezoid(y[m], t[m]) / (t[m][-1] - t[m][0]))
 
 
-def run_gait(model, spec: RunSpec, params, multiplier) -> Reference:
+def run_gait(model, spec: RunSpec, params, multiplier, turn_drag: float = 0.0) -> Reference:
     """The run of ``spec`` on its grid as a :class:`Reference`.
 
     Args:
@@ -209,12 +211,31 @@ def run_gait(model, spec: RunSpec, params, multiplier) -> Reference:
         params: the model's parameters (None: its preset).
         multiplier: the amplitude map [m/rad] for a model whose joints are not
             angles, or None (joint angles as they are).
+        turn_drag: kappa of the offset-dependent c_t
+            (:func:`~.scheduled_run.simulate_scheduled`; 0: constant coefficients).
     """
-    tr = simulate(model, spec.gait(multiplier), JointPD(ENVELOPE_FIXED["kp"], ENVELOPE_FIXED["kd"],
-                                                        "acceleration"),
-                  timepts=spec.timepts(), params=params)
+    pd = JointPD(ENVELOPE_FIXED["kp"], ENVELOPE_FIXED["kd"], "acceleration")
+    if turn_drag:
+        tr = simulate_scheduled(model, spec.gait(multiplier), pd, timepts=spec.timepts(),
+                                params=params, turn_drag=turn_drag)
+    else:
+        tr = simulate(model, spec.gait(multiplier), pd, timepts=spec.timepts(), params=params)
     return Reference(spec, tr.t, np.unwrap(tr.heading), tr.forward_velocity,
                      tr.joint_coordinates, tr.power)
+
+
+def offset_ratio(spec: RunSpec, t) -> np.ndarray:
+    """``r = phi_0 / alpha`` commanded at the times ``t`` (the offsets hold on ``[t0, t1)``).
+
+    Args:
+        spec: the run.
+        t: times [s].
+    """
+    t = np.asarray(t, dtype=float)
+    r = np.zeros_like(t)
+    for a, b, d in spec.offsets():
+        r[(t >= a) & (t < b)] = d / spec.point.amplitude
+    return r
 
 
 def reference_run(spec: RunSpec, n_links: int = 10, model=None) -> Reference:

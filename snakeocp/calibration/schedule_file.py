@@ -53,7 +53,8 @@ def schedule_to_dict(schedule) -> dict:
             "envelope": env, "schedule": sched, "metadata": schedule.metadata}
 
 
-def schedule_from_dict(d: dict, source: str, *, quantities, fixed_keys, gait_parameters) -> dict:
+def schedule_from_dict(d: dict, source: str, *, quantities, fixed_keys, gait_parameters,
+                       optional_quantities=()) -> dict:
     """The parts of a schedule from the tables ``d`` (strict): ``{"quantities":
     {pattern: {name: (terms, log_coefficients)}}, "lambda_3", "n_links", "envelope",
     "fixed", "metadata"}``.
@@ -62,6 +63,7 @@ def schedule_from_dict(d: dict, source: str, *, quantities, fixed_keys, gait_par
         d: the tables (as :func:`schedule_to_dict` writes them).
         source: where they come from (for messages).
         quantities: the names every pattern's schedule must hold.
+        optional_quantities: the names a pattern's schedule may hold as well.
         fixed_keys: the names of the envelope's fixed entries (N, gains, ...).
         gait_parameters: the gait parameters of the envelope (``alpha``, ...).
     """
@@ -83,9 +85,10 @@ def schedule_from_dict(d: dict, source: str, *, quantities, fixed_keys, gait_par
     q = {}
     _keys(d["schedule"], set(PATTERNS), set(), f"{source}: [schedule]")
     for pat in PATTERNS:
-        _keys(d["schedule"][pat], set(quantities), set(), f"{source}: [schedule.{pat}]")
+        _keys(d["schedule"][pat], set(quantities), set(optional_quantities),
+              f"{source}: [schedule.{pat}]")
         q[pat] = {}
-        for name in quantities:
+        for name in [n for n in (*quantities, *optional_quantities) if n in d["schedule"][pat]]:
             entry = d["schedule"][pat][name]
             _keys(entry, {"terms", "log_coefficients"}, set(),
                   f"{source}: [schedule.{pat}.{name}]")

@@ -33,11 +33,15 @@ import numpy as np
 from ..gaits import PATTERNS
 from ..models import make_model
 from ..params import ControlOrientedParams, paper_params
-from .schedule import (QUANTITIES, GaitPoint, LogPolynomial, Schedule, monomials,
-                       normalise)
+from .schedule import (BOUNDS, OPTIONAL_QUANTITIES, QUANTITIES, GaitPoint, LogPolynomial,
+                       Schedule, monomials, normalise)
 from .schedule_design import (Reference, RunSpec, heading_error, heldout_design,
                               period_mean, reference_run, run_gait, training_design)
-from .schedule_stage1 import GaitFit, fit_gait
+from .schedule_stage1 import MAP_AND_TURNING, GaitFit, fit_gait
+
+#: what stage 1 fits per gait by default: the map, the two turning values and
+#: kappa, the offset-dependent tangential drag (:mod:`.scheduled_run`)
+STAGE1_FREE = MAP_AND_TURNING + ("turn_drag",)
 
 __all__ = ["GaitFit", "fit_gait", "fit_schedule", "constant_schedule", "evaluate", "validate",
            "calibrate_schedule", "RunSpec", "Reference", "training_design", "heldout_design",
@@ -53,16 +57,21 @@ def _loo(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def fit_schedule(fits: list[GaitFit], base: ControlOrientedParams | None = None,
-                 degrees=(0, 1, 2, 3), *, metadata: dict | None = None) -> tuple[Schedule, dict]:
+                 degrees=(0, 1, 2, 3), *, metadata: dict | None = None,
+                 held: dict | None = None) -> tuple[Schedule, dict]:
     """Stage 2: per pattern and quantity, the log-polynomial of the degree with the
-    smallest leave-one-out error (a degree needs at least twice as many gaits as
-    terms). Returns the schedule and ``{pattern: {quantity: {degree: loo}}}``.
+    smallest leave-one-out error among those that keep the quantity inside its
+    :data:`~.schedule.BOUNDS` over the envelope (a degree needs at least twice as
+    many gaits as terms). Returns the schedule and ``{pattern: {quantity: {degree:
+    loo}}}``.
 
     Args:
         fits: the per-gait fits of stage 1 (both patterns).
         base: the held coefficients (lambda_3, N).
         degrees: the candidate total degrees.
         metadata: the schedule's metadata.
+        held: ``{pattern: {quantity: (LogPolynomial, {degree: loo})}}`` taken as
+            they are instead of fitted.
     """
     base = base or ControlOrientedParams.paper(10)
     quantities, cv = {}, {}
@@ -72,7 +81,12 @@ def fit_schedule(fits: list[GaitFit], base: ControlOrientedParams | None = None,
             raise ValueError(f"stage 2 needs per-gait fits of every pattern; none for {pat!r}")
         U = np.array([normalise(f.spec.point) for f in pf])
         quantities[pat], cv[pat] = {}, {}
-        for q in QUANTITIES:
+        optional = [q for q in OPTIONAL_QUANTITIES if all(f.values.get(q, 0) > 0 for f in pf)]
+        keep = (held or {}).get(pat, {})
+        for q in (*QUANTITIES, *(o for o in optional if o not in keep), *keep):
+            if q in keep:
+                quantities[pat][q], cv[pat][q] = keep[q]
+                continue
             y = np.log([f.values[q] for f in pf])
             best, scores = None, {}
             for d in degrees:
@@ -81,6 +95,8 @@ def fit_schedule(fits: list[GaitFit], base: ControlOrientedParams | None = None,
                     continue
                 coef, loo = _loo(LogPolynomial.basis(terms, U), y)
                 scores[d] = loo
+                if d > 0 and not _inside_bounds(q, LogPolynomial(terms, tuple(coef))):
+                    continue
                 if best is None or loo < best[0] * (1 - 1e-9) - 1e-12:
                     best = (loo, terms, coef)
             quantities[pat][q] = LogPolynomial(best[1], tuple(best[2]))
@@ -91,15 +107,27 @@ def fit_schedule(fits: list[GaitFit], base: ControlOrientedParams | None = None,
     return Schedule(quantities, base.lambda_3, base.n_links, metadata=meta), cv
 
 
+def _inside_bounds(quantity: str, poly: LogPolynomial, n_grid: int = 9) -> bool:
+    """``poly`` stays inside the quantity's bounds on an ``n_grid^3`` grid over the
+    envelope (as :meth:`~.schedule.Schedule.at_bounds` checks)."""
+    g = np.linspace(-1, 1, n_grid)
+    v = poly(np.array(np.meshgrid(g, g, g)).reshape(3, -1).T)
+    lo, hi = BOUNDS[quantity]
+    return bool(v.min() > lo * (1 + 1e-6) and v.max() < hi * (1 - 1e-6))
+
+
 def constant_schedule(fits: list[GaitFit], base: ControlOrientedParams | None = None) -> Schedule:
     """The constant fit for comparison: degree 0 (a geometric mean over the
-    pattern's training gaits) for every quantity.
+    pattern's training gaits) for every quantity, and no offset-dependent c_t
+    (constant coefficients).
 
     Args:
         fits: the per-gait fits of stage 1.
         base: the held coefficients.
     """
-    return fit_schedule(fits, base, degrees=(0,))[0]
+    s = fit_schedule(fits, base, degrees=(0,))[0]
+    return dataclasses.replace(s, quantities={
+        pat: {q: v for q, v in s.quantities[pat].items() if q in QUANTITIES} for pat in PATTERNS})
 
 
 def evaluate(schedule: Schedule, ref: Reference, *, model=None, warn: bool = False) -> dict:
@@ -115,7 +143,7 @@ def evaluate(schedule: Schedule, ref: Reference, *, model=None, warn: bool = Fal
     """
     sc = schedule.coefficients(ref.spec.point, warn=warn)
     model = model or make_model("control-oriented", sc.params)
-    co = run_gait(model, ref.spec, sc.params, sc.amplitude_map)
+    co = run_gait(model, ref.spec, sc.params, sc.amplitude_map, sc.turn_drag)
     return {"speed_error_percent": 100 * (co.mean_speed / ref.mean_speed - 1),
             "power_error_percent": 100 * (sc.power_factor * co.mean_power / ref.mean_power - 1),
             "heading_error_deg": math.degrees(heading_error(co.t, co.heading, ref.heading,
@@ -174,6 +202,7 @@ def _stderr(msg: str) -> None:
 def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec] | None = None,
                        *, n_links: int = 10, base: ControlOrientedParams | None = None,
                        reference: str = "complex", reference_schedule: Schedule | None = None,
+                       free: tuple = STAGE1_FREE,
                        progress: Callable[[str], None] | None = _stderr) -> tuple[Schedule, dict]:
     """The whole calibration: reference runs of the training design, stage 1, stage 2,
     validation on the held-out design against the constant fit and the paper's
@@ -189,6 +218,8 @@ def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec
             under ``reference_schedule`` (with its power factor) stands for the
             complex model (recovery tests).
         reference_schedule: the known schedule of a synthetic reference.
+        free: what stage 1 fits per gait (:data:`STAGE1_FREE`: the map, the two
+            turning values and the turn drag kappa).
         progress: called with a line of text per step (default: stderr).
     """
     say = progress or (lambda m: None)
@@ -202,7 +233,7 @@ def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec
 
     def synthetic_ref(spec):
         sc = reference_schedule.coefficients(spec.point, warn=False)
-        r = run_gait(co_model, spec, sc.params, sc.amplitude_map)
+        r = run_gait(co_model, spec, sc.params, sc.amplitude_map, sc.turn_drag)
         return Reference(spec, r.t, r.heading, r.forward_velocity, r.joints,
                          sc.power_factor * r.power)
 
@@ -219,12 +250,8 @@ def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec
         refs_train.append(make_ref(spec))
         say(f"training reference {i + 1}/{len(train)} {spec.name} "
             f"[{time.perf_counter() - t_start:.0f} s]")
-    fits = []
-    for i, ref in enumerate(refs_train):
-        fits.append(fit_gait(ref, base, model=co_model))
-        say(f"train {i + 1}/{len(refs_train)} {_describe(fits[-1])} "
-            f"[{time.perf_counter() - t_start:.0f} s]")
-    schedule, cv = fit_schedule(fits, base)
+    schedule, cv, fits = _stage1(refs_train, base, co_model, free,
+                                 lambda m: say(f"{m} [{time.perf_counter() - t_start:.0f} s]"))
     const = constant_schedule(fits, base)
     paper = Schedule.constant(base)
     refs = []
@@ -236,7 +263,7 @@ def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec
                       model=co_model, progress=say)
     report["stage1"] = [{**f.spec.to_dict(), **f.values, "speed_error": f.speed_error,
                          "heading_error_deg": math.degrees(f.heading_error)} for f in fits]
-    report["degrees"] = {pat: {q: schedule.quantities[pat][q].degree for q in QUANTITIES}
+    report["degrees"] = {pat: {q: p.degree for q, p in schedule.quantities[pat].items()}
                          for pat in PATTERNS}
     report["at_bounds"] = schedule.at_bounds()
     report["wall_time_s"] = time.perf_counter() - t_start
@@ -244,12 +271,34 @@ def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec
     return dataclasses.replace(schedule, metadata=meta), report
 
 
+def _stage1(refs, base, model, free, say):
+    """Stage 1 on every training run, then stage 2; with the turn drag among ``free``,
+    kappa is scheduled first and the other values are fitted again with kappa held
+    at its schedule (per gait it trades against the turning gain and scatters; held
+    smooth, the rest follows it). Returns ``(schedule, cv, fits)``."""
+    fits = []
+    for i, ref in enumerate(refs):
+        fits.append(fit_gait(ref, base, model=model, free=free))
+        say(f"train {i + 1}/{len(refs)} {_describe(fits[-1])}")
+    schedule, cv = fit_schedule(fits, base)
+    if "turn_drag" not in free:
+        return schedule, cv, fits
+    held = {pat: {"turn_drag": (schedule.quantities[pat]["turn_drag"], cv[pat]["turn_drag"])}
+            for pat in PATTERNS}
+    rest = tuple(q for q in free if q != "turn_drag")
+    fits = [fit_gait(ref, base, model=model, free=rest,
+                     turn_drag=schedule.values(ref.spec.point)["turn_drag"]) for ref in refs]
+    say("stage 1 again with the turn drag held at its schedule")
+    return (*fit_schedule(fits, base, held=held), fits)
+
+
 def _describe(gf: GaitFit) -> str:
     v = gf.values
     return (f"{gf.spec.name} ({gf.runs} runs): k = {v['amplitude_map']:.4f} m/rad, c_t = "
             f"{v['c_t']:.4g}, c_n - c_t = {v['c_n_excess']:.4g}, mu_n = {v['mu_n']:.4g}, "
             f"lambda_1/(1+lambda_3) = {v['lambda_1_ratio']:.4g}, lambda_2/lambda_1 = "
-            f"{v['turning_gain']:.4g}, power factor {v['power_factor']:.4f}; speed "
+            f"{v['turning_gain']:.4g}, turn drag {v.get('turn_drag', 0):.4g}, power factor "
+            f"{v['power_factor']:.4f}; speed "
             f"{100 * gf.speed_error:+.3f} %, heading {math.degrees(gf.heading_error):.2f} deg")
 
 

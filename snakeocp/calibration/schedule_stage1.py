@@ -37,7 +37,8 @@ from ..gaits import JointPD
 from ..models import make_model
 from ..params import ControlOrientedParams
 from .schedule import BOUNDS, ENVELOPE_FIXED
-from .schedule_design import Reference, RunSpec, heading_error, period_mean, run_gait
+from .schedule_design import (Reference, RunSpec, heading_error, offset_ratio, period_mean,
+                              run_gait)
 from .shooting import rk4_step_function
 
 __all__ = ["GaitFit", "fit_gait", "RunModel", "residual_function", "FREE", "MAP_AND_TURNING",
@@ -53,12 +54,19 @@ STRIDE = 4
 #: RK4 steps per sample interval of the stage-1 simulation
 SUBSTEPS = 2
 #: the fitted per-gait values, in the order of the decision vector (log values)
-FREE = ("amplitude_map", "c_t", "c_n_excess", "mu_n", "lambda_1_ratio", "lambda_2_ratio")
+FREE = ("amplitude_map", "c_t", "c_n_excess", "mu_n", "lambda_1_ratio", "lambda_2_ratio",
+        "turn_drag")
 #: what stage 1 fits by default: the map and the two turning values (c_t, c_n, mu_n
 #: held at the base values; see the module docstring)
 MAP_AND_TURNING = ("amplitude_map", "lambda_1_ratio", "lambda_2_ratio")
+#: the start of kappa, the offset-dependent tangential drag (where it is fitted)
+TURN_DRAG_START = 1.0
 #: the default start of stage 1's least squares (the base values)
 STARTS = ({},)
+#: the default starts where kappa is fitted: it trades against the turning gain
+#: along a shallow valley, and from kappa = 1 alone 40 evaluations stop short of a
+#: small kappa (synthetic data without one: 0.35-0.55 instead of the bound 0.01)
+TURN_DRAG_STARTS = ({"turn_drag": 0.05}, {"turn_drag": 2.0})
 #: weight of the prior on log c_t, log(c_n - c_t), log mu_n around the paper's
 #: values (one unit of residual per factor e), where those are freed
 PRIOR_WEIGHT = 3.0
@@ -120,9 +128,11 @@ class RunModel:
         spec: the run (grid, gait, offsets in the complex model's joint angles).
         base: the coefficients not in ``free``.
         free: the names of the entries of ``x`` (``"amplitude_map"`` among them).
+        turn_drag: kappa where ``free`` does not name it (0: constant c_t).
     """
 
-    def __init__(self, model, spec: RunSpec, base: ControlOrientedParams, free: tuple):
+    def __init__(self, model, spec: RunSpec, base: ControlOrientedParams, free: tuple,
+                 turn_drag: float = 0.0):
         step = model.cached(("schedule_stage1_step", SUBSTEPS),
                             lambda: _build_step(model, SUBSTEPS))
         t = spec.timepts()
@@ -139,14 +149,22 @@ class RunModel:
         p = [ca.MX(c) for c in base.vector()]
         l3 = base.lambda_3
         c_t = v.get("c_t", base.c_t)
-        for name, val in (("c_t", c_t), ("c_n", c_t + v.get("c_n_excess", base.c_n - base.c_t)),
+        excess = v.get("c_n_excess", base.c_n - base.c_t)
+        kappa = v.get("turn_drag", turn_drag)
+        if "turn_drag" in free or turn_drag:     # c_t (1 + kappa r^2), r = phi_0/alpha
+            r2 = ca.DM(offset_ratio(spec, t[:-1] + 0.5 * h) ** 2).T
+            c_t = c_t * (1 + kappa * r2)
+        for name, val in (("c_t", c_t), ("c_n", c_t + excess),
                           ("mu_n", v.get("mu_n", base.mu_n)),
                           ("lambda_1", v["lambda_1_ratio"] * (1 + l3)),
                           ("lambda_2", v["lambda_2_ratio"] * (1 + l3))):
             p[names.index(name)] = val
         k = v["amplitude_map"]
-        S = step.mapaccum("run", K - 1)(ca.DM.zeros(step.size1_in(0)), ca.DM(ju), k, h,
-                                        ca.vertcat(*p))
+        p = [ca.MX(e) if isinstance(e, float) else e for e in p]
+        if any(e.size2() > 1 for e in p):
+            p = [ca.repmat(e, 1, K - 1) if e.size2() == 1 else e for e in p]
+        P = ca.vertcat(*p)
+        S = step.mapaccum("run", K - 1)(ca.DM.zeros(step.size1_in(0)), ca.DM(ju), k, h, P)
         _, R = joint_and_body_indices(model)
         body = [model.state_names[i] for i in R] + [model.state_names[model.n_q + i] for i in R]
         i_th, i_v = body.index("theta"), body.index("v_t")
@@ -193,7 +211,7 @@ def residual_function(run: RunModel, ref: Reference, free: tuple,
 
 def fit_gait(ref: Reference, base: ControlOrientedParams | None = None, *, model=None,
              free: tuple = MAP_AND_TURNING, starts: tuple | None = None,
-             max_evaluations: int = 40) -> GaitFit:
+             max_evaluations: int = 40, turn_drag: float = 0.0) -> GaitFit:
     """Stage 1 for one gait: the amplitude map k, ``lambda_1/(1+lambda_3)``,
     ``lambda_2/(1+lambda_3)`` (and c_t, ``c_n - c_t``, mu_n where ``free`` names
     them; else ``base``'s) and the power factor that make the control-oriented
@@ -210,8 +228,10 @@ def fit_gait(ref: Reference, base: ControlOrientedParams | None = None, *, model
             :data:`FREE`); the others are ``base``'s.
         starts: start values, each ``{name: value}`` over entries of :data:`FREE`
             (the others ``base``'s; k is then scaled to the reference's mean speed);
-            the best end point is kept (default :data:`STARTS`).
+            the best end point is kept (default :data:`STARTS`, or
+            :data:`TURN_DRAG_STARTS` where kappa is fitted).
         max_evaluations: most residual evaluations per start.
+        turn_drag: kappa of the offset-dependent c_t where ``free`` does not name it.
     """
     from scipy.optimize import least_squares
 
@@ -221,16 +241,18 @@ def fit_gait(ref: Reference, base: ControlOrientedParams | None = None, *, model
     if free[0] != "amplitude_map" or not set(free) <= set(FREE):
         raise ValueError(f"free must start with 'amplitude_map' and name entries of {FREE}, "
                          f"got {free}")
-    run = RunModel(model, ref.spec, base, free)
+    run = RunModel(model, ref.spec, base, free, turn_drag)
     residual = residual_function(run, ref, free)
     lo = np.log([BOUNDS[q][0] for q in free]) + 1e-6
     hi = np.log([BOUNDS[q][1] for q in free]) - 1e-6
     held = {"amplitude_map": _PAPER_VALUES["amplitude_map"], "c_t": base.c_t,
             "c_n_excess": base.c_n - base.c_t, "mu_n": base.mu_n,
             "lambda_1_ratio": base.lambda_1 / (1 + base.lambda_3),
-            "lambda_2_ratio": base.lambda_2 / (1 + base.lambda_3)}
+            "lambda_2_ratio": base.lambda_2 / (1 + base.lambda_3), "turn_drag": TURN_DRAG_START}
     best, evaluations = None, 0
-    for st in (STARTS if starts is None else starts):
+    if starts is None:
+        starts = TURN_DRAG_STARTS if "turn_drag" in free else STARTS
+    for st in starts:
         x0 = np.log([{**held, **st}[q] for q in free])
         s0 = _mean_speed(run, x0, ref)
         if math.isfinite(s0) and s0 > 0:      # the speed grows as k^2 in eq. (40g)
@@ -244,9 +266,10 @@ def fit_gait(ref: Reference, base: ControlOrientedParams | None = None, *, model
     k, a, b = v["amplitude_map"], v["lambda_1_ratio"], v["lambda_2_ratio"]
     p = _params(base, a, b, v["c_n_excess"], v["mu_n"]).replace(c_t=v["c_t"])
     p = p.replace(c_n=v["c_t"] + v["c_n_excess"])
-    co = run_gait(model, ref.spec, p, k)
+    kappa = v["turn_drag"] if "turn_drag" in free else turn_drag
+    co = run_gait(model, ref.spec, p, k, kappa)
     values = {"amplitude_map": k, "c_t": v["c_t"], "c_n_excess": v["c_n_excess"], "mu_n": v["mu_n"],
-              "lambda_1_ratio": a, "turning_gain": b / a,
+              "lambda_1_ratio": a, "turning_gain": b / a, "turn_drag": kappa,
               "power_factor": ref.mean_power / co.mean_power}
     return GaitFit(ref.spec, values, co.mean_speed / ref.mean_speed - 1,
                    heading_error(co.t, co.heading, ref.heading, ref.spec.period), evaluations)

@@ -79,8 +79,15 @@ def _simulate(args, model_name, path=None):
     args.model = model_name
     model, gait, ctrl, timepts, params, _, _ = resolve_run(args, record=not args.both)
     prog = Progress(f"simulate {model.name}", enabled=True)
+    turn_drag = (getattr(args, "schedule_details", None) or {}).get("turn_drag", 0.0)
+    extra = {}
+    if turn_drag:          # the schedule's c_t depends on the offset: one run per segment
+        from ..calibration.scheduled_run import simulate_scheduled as simulate
+
+        extra = {"turn_drag": turn_drag}
     traj = simulate(model, gait, ctrl, timepts=timepts, params=params, solver=args.solver,
-                    rtol=args.rtol, atol=args.atol, progress=prog, raise_on_failure=False)
+                    rtol=args.rtol, atol=args.atol, progress=prog, raise_on_failure=False,
+                    **extra)
     if not traj.success:
         warn(f"{traj.message}; animating what was computed")
     check_validity(model, traj, scheduled=getattr(args, "schedule_details", None) is not None)

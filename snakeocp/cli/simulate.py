@@ -232,10 +232,18 @@ def run(args) -> int:
     if args.window:
         window = tuple(args.window)
     prog = Progress(f"simulate {model.name}", enabled=True)
+    turn_drag = (getattr(args, "schedule_details", None) or {}).get("turn_drag", 0.0)
     try:
-        traj = simulate(model, gait, ctrl, timepts=timepts, params=params,
-                        solver=args.solver, rtol=args.rtol, atol=args.atol, progress=prog,
-                        raise_on_failure=False)
+        if turn_drag:      # the schedule's c_t depends on the offset: one run per segment
+            from ..calibration.scheduled_run import simulate_scheduled
+
+            traj = simulate_scheduled(model, gait, ctrl, timepts=timepts, params=params,
+                                      turn_drag=turn_drag, solver=args.solver, rtol=args.rtol,
+                                      atol=args.atol, progress=prog, raise_on_failure=False)
+        else:
+            traj = simulate(model, gait, ctrl, timepts=timepts, params=params,
+                            solver=args.solver, rtol=args.rtol, atol=args.atol, progress=prog,
+                            raise_on_failure=False)
     except SimulationInterrupted as err:
         _save_partial(err.trajectory, args.out)
         raise

@@ -80,8 +80,10 @@ def _gait_and_params(args, ctrl):
                                     PAPER_AMPLITUDE[args.model], ctrl, args.links)
     details = {"amplitude_map_m_per_rad": sc.amplitude_map, "alpha_rad": alpha_rad,
                "joint_amplitude_m": sc.joint_amplitude, "power_factor": sc.power_factor,
-               "inside_envelope": sc.inside}
-    return Gait(args.pattern, sc.joint_amplitude, omega, beta, args.offset), sc.params, details
+               "turn_drag": sc.turn_drag, "inside_envelope": sc.inside}
+    # a constant offset: the schedule's c_t at phi_0 / alpha (the same in both models)
+    params = sc.params_at(args.offset / sc.joint_amplitude)
+    return Gait(args.pattern, sc.joint_amplitude, omega, beta, args.offset), params, details
 
 
 def run(args) -> int:

@@ -109,8 +109,9 @@ def _scheduled(s: dict, values: dict):
     point = GaitPoint(s["pattern"], values["alpha"], values["omega"], values["beta"])
     sc = sched.coefficients(point, warn=False)
     own = _params(s["model"], values)
-    params = sc.params.replace(mass=own.mass, link_length=own.link_length,
-                               current=own.current)
+    # the point's offset is constant: the schedule's c_t at phi_0 / alpha
+    params = sc.params_at(values["offset"] / values["alpha"]).replace(
+        mass=own.mass, link_length=own.link_length, current=own.current)
     k = sc.amplitude_map
     gait = Gait(s["pattern"], k * values["alpha"], values["omega"], values["beta"],
                 k * values["offset"])
