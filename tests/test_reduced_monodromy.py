@@ -119,3 +119,22 @@ def _assert_idas_monodromy(idas_orbit, monkeypatch):
     model_on = make_model("control-oriented", paper_params("control-oriented", 4))
     o = find_periodic_orbit(model_on, GAIT, JointPD(), tol=1e-9, integrator_tol=1e-11)
     assert np.array_equal(o.monodromy, idas_orbit.monodromy)
+
+
+@pytest.mark.parametrize("kp, kd", [(200.0, 10.0), (100.0, 20.0)],
+                         ids=["underdamped", "repeated-root"])
+def test_other_gains_agree_with_idas_sensitivities(model, kp, kd):
+    """Complex error roots (-5 +- 13.2i: the mesh resolves the oscillation) and a
+    double root (expm without an eigenbasis) give IDAS's monodromy too."""
+    pd = JointPD(kp, kd)
+    orbit = find_periodic_orbit(model, GAIT, pd, tol=1e-9, integrator_tol=1e-11)
+    y = np.concatenate([orbit.reduced_state, [0.0, 0.0, 0.0]])
+    P = np.concatenate([model.params_vector(None),
+                        gait_parameter_vector(GAIT, pd, model.n_links, 0.0)])
+    yT, J = reduced_monodromy.period_map_and_monodromy(model, y, P)
+    assert np.max(np.abs(yT - period_map(model, GAIT, pd, y, tol=1e-11))) < 1e-9
+    assert np.all(np.abs(J - orbit.monodromy) <= 1e-9 + 1e-7 * np.abs(orbit.monodromy))
+    E = expm(np.array([[0.0, 1.0], [-kp, -kd]]) * GAIT.period)
+    nu = model.n_u
+    assert np.allclose(J[:2 * nu, :2 * nu], np.kron(E, np.eye(nu)), rtol=1e-11,
+                       atol=1e-12 * np.max(np.abs(E)))

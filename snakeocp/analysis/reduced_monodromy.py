@@ -76,15 +76,22 @@ def _error_roots(kp: float, kd: float) -> np.ndarray:
 
 
 def _expm_error(kp: float, kd: float, tau: np.ndarray) -> np.ndarray:
-    """``expm(A_e tau)`` for each tau, shape (len(tau), 2, 2)."""
-    A = np.array([[0.0, 1.0], [-kp, -kd]])
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e6:
-        Vi = np.linalg.inv(V)
-        return np.einsum("ij,nj,jk->nik", V, np.exp(np.outer(tau, lam)), Vi).real
-    from scipy.linalg import expm
-
-    return np.stack([expm(A * t) for t in tau])
+    """``expm(A_e tau)`` for each tau, shape (len(tau), 2, 2), in closed form:
+    ``e^{s tau} (c I + q (A_e - s I))`` with ``s = -k_d / 2``, ``d^2 = s^2 - k_p`` and
+    ``c, q = cosh(d tau), sinh(d tau) / d`` (``cos``, ``sin`` for ``d^2 < 0``; ``1,
+    tau`` for a double root)."""
+    tau = np.asarray(tau, dtype=float).ravel()
+    s, d2 = -kd / 2, kd * kd / 4 - kp
+    d = math.sqrt(abs(d2))
+    if d2 > 0:                      # two real roots s +- d (both < 0 for k_p > 0)
+        em = np.exp((s - d) * tau)
+        c = (np.exp((s + d) * tau) + em) / 2
+        q = em * np.expm1(2 * d * tau) / (2 * d)      # no cancellation near d = 0
+    else:                           # complex roots s +- i d, or the double root s
+        e = np.exp(s * tau)
+        c, q = e * np.cos(d * tau), e * tau * np.sinc(d * tau / np.pi)
+    shifted = np.array([[kd / 2, 1.0], [-kp, -kd / 2]])          # A_e - s I
+    return c[:, None, None] * np.eye(2) + q[:, None, None] * shifted
 
 
 def _step_sizes(t, rates, omega: float):
