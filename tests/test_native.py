@@ -172,3 +172,52 @@ def test_it_refuses_clearly_where_it_cannot_run(cache, monkeypatch):
     with pytest.raises(compiled.NativeSolverUnavailable, match="no C compiler"):
         simulate(model, Gait("lateral", 0.04), timepts=[0, 1], solver="dop853",
                  rtol=1e-7)
+
+
+_INTERRUPTED_DOP853 = r"""
+import json, sys
+import numpy as np
+from snakeocp import compiled
+from snakeocp.models import make_model
+from snakeocp.gaits import Gait
+from snakeocp.simulate import SimulationInterrupted, simulate
+from snakeocp.status import Status
+
+compiled.set_enabled(True)
+model, gait = make_model("control-oriented"), Gait("lateral", 0.043)
+n = 20001
+simulate(model, gait, timepts=np.linspace(0, 1, n), solver="dop853")   # compiles
+print("ready", flush=True)
+try:
+    simulate(model, gait, timepts=np.linspace(0, 400000, n), solver="dop853",
+             raise_on_failure=False)
+    print(json.dumps({"finished": True}), flush=True)
+    sys.exit(0)
+except SimulationInterrupted as err:
+    tr = err.trajectory
+    print(json.dumps({"is_interrupted": tr.status is Status.INTERRUPTED,
+                      "keyboard": isinstance(err, KeyboardInterrupt), "k": int(tr.t.size),
+                      "finite": bool(np.isfinite(tr.x).all())}), flush=True)
+ref = simulate(model, gait, timepts=tr.t, solver="dop853")
+print(json.dumps({"deviation": float(np.abs(ref.x - tr.x).max())}), flush=True)
+sys.exit(130)
+"""
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_dop853_run_and_keeps_its_samples(interrupted_script, tmp_path,
+                                                         monkeypatch):
+    """SIGINT during a long compiled run (about 10 s uninterrupted) ends it within a
+    second with SimulationInterrupted holding the samples reached, which a fresh
+    run to the same times reproduces."""
+    import json
+
+    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(tmp_path / "cache"))
+    proc, first, stopped = interrupted_script(_INTERRUPTED_DOP853, after=1.0)
+    second = json.loads(proc.stdout.readline())
+    assert proc.wait(timeout=120) == 130
+    assert "finished" not in first, "the run ended before the interrupt"
+    assert stopped < 1.0, f"simulate took {stopped:.1f} s to stop after SIGINT"
+    assert first["is_interrupted"] and first["keyboard"] and first["finite"]
+    assert first["k"] > 10
+    assert second["deviation"] < 1e-5
