@@ -9,19 +9,25 @@ import pytest
 
 from snakeocp import ComplexParams, ControlOrientedParams, compiled, make_model
 from snakeocp.compiled import native
-from snakeocp.gaits import Gait, OffsetSchedule
+from snakeocp.gaits import Gait, JointPD, OffsetSchedule
 from snakeocp.simulate import simulate
 from snakeocp.status import Status
 
 pytestmark = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
 
 
+@pytest.fixture(scope="module")
+def module_cache(tmp_path_factory):
+    """One cold cache for the module: each library is compiled once (CI's cost)."""
+    return tmp_path_factory.mktemp("native") / "cache"
+
+
 @pytest.fixture
-def cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(tmp_path / "cache"))
+def cache(module_cache, monkeypatch):
+    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(module_cache))
     monkeypatch.delenv("SNAKEOCP_CC", raising=False)
     compiled.set_enabled(True)
-    yield tmp_path / "cache"
+    yield module_cache
     compiled.set_enabled(None)
 
 
@@ -130,17 +136,21 @@ def test_calls_resumed_after_the_evaluation_budget_give_the_same_numbers(cache,
     assert "TOO_MUCH_WORK" in str(error) and stats["n_steps"] == 20 and len(xs) == 0
 
 
-@pytest.mark.parametrize("name", ["control-oriented", "complex"])
-def test_closed_loop_agrees_with_idas_at_tight_tolerance(cache, name):
-    """Both models (N = 3) through an offset switch: every state at every sample
-    within 1e-8 of IDAS at 1e-11, and the same final position to 1e-9 m."""
+@pytest.mark.parametrize("name,kind", [("control-oriented", "acceleration"),
+                                       ("complex", "acceleration"),
+                                       ("control-oriented", "torque")])
+def test_closed_loop_agrees_with_idas_at_tight_tolerance(cache, name, kind):
+    """Both models (N = 3) and both PD laws through an offset switch: every state at
+    every sample within 1e-8 of IDAS at 1e-11, the same final position to 1e-9 m."""
     params = (ControlOrientedParams if name == "control-oriented" else ComplexParams).paper(3)
     model = make_model(name, params)
     amp = 0.05 if name == "control-oriented" else 0.5
     gait = Gait("lateral", amp, offset=OffsetSchedule(((1.0, 2.0, 0.2 * amp),)))
     t = np.linspace(0, 3, 61)
-    ref = simulate(model, gait, timepts=t, rtol=1e-11, atol=1e-11)
-    tr = simulate(model, gait, timepts=t, rtol=1e-10, atol=1e-10, solver="dop853")
+    pd = JointPD(kind=kind) if kind == "acceleration" else JointPD(kp=20.0, kd=5.0,
+                                                                   kind="torque")
+    ref = simulate(model, gait, pd, timepts=t, rtol=1e-11, atol=1e-11)
+    tr = simulate(model, gait, pd, timepts=t, rtol=1e-10, atol=1e-10, solver="dop853")
     assert tr.status is Status.SUCCESS and tr.solver_stats["segments"] == 3
     assert tr.settings["solver"] == "dop853"
     assert np.max(np.abs(tr.x - ref.x)) < 1e-8
