@@ -131,8 +131,8 @@ def bench_inprocess(name: str, repeats: int, tol: float = 1e-6) -> dict:
     timepts = sc.timepts()
     compiled.set_enabled(False)
     model = make_model(name, params)
-    ref = simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=1e-11,
-                   atol=1e-11).cm_position[-1]
+    ref_run = simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=1e-11, atol=1e-11)
+    ref = ref_run.cm_position[-1]
     cls = bn.ComplexRHS if name == "complex" else bn.ControlOrientedRHS
     rhs = cls(**_rhs_kwargs(name, params, sc.gait, sc.controller))
     segments = sc.gait.offset.segments(0.0, sc.t_final)
@@ -142,7 +142,10 @@ def bench_inprocess(name: str, repeats: int, tol: float = 1e-6) -> dict:
     nq = model.n_q
     err_base = float(np.max(np.abs(xb[-1, nq - 2:nq] - ref)))
     out = {"model": name, "baseline_integration_s": t_base, "baseline_integration_cpu_s": c_base,
-           "baseline_error_m": err_base, "load_average": list(os.getloadavg())}
+           "baseline_error_m": err_base, "load_average": list(os.getloadavg()),
+           # the equal-accuracy test is on the final position; this is every state at
+           # every sample, against the same reference (what a plot of the run shows)
+           "baseline_error_all_samples": float(np.max(np.abs(xb - ref_run.x)))}
     for mode, solver, on in SOLVER_MODES:
         compiled.set_enabled(on)
         t0 = time.perf_counter()
@@ -154,7 +157,8 @@ def bench_inprocess(name: str, repeats: int, tol: float = 1e-6) -> dict:
                                                     rtol=tol_k, atol=tol_k, solver=solver),
                                    repeats)
         out[mode] = {"solver": solver, "tol": tol_k, "error_m": err, "wall_s": wall,
-                     "cpu_s": cpu, "final_position": tr.cm_position[-1].tolist()}
+                     "cpu_s": cpu, "final_position": tr.cm_position[-1].tolist(),
+                     "error_all_samples": float(np.max(np.abs(tr.x - ref_run.x)))}
     compiled.set_enabled(None)
     out["load_average_end"] = list(os.getloadavg())
     head = out[HEADLINE_MODE]

@@ -134,6 +134,10 @@ def test_calls_resumed_after_the_evaluation_budget_give_the_same_numbers(cache,
     F = native.ode_integrator("osc", _oscillator(), grid[-1:], 1e-9, 1e-9, 20)
     xs, error, stats = F.run([1.0, 0.0], [7.0, 0.05])
     assert "TOO_MUCH_WORK" in str(error) and stats["n_steps"] == 20 and len(xs) == 0
+    # an output time given twice (two sample times rounded to one) repeats the state
+    F = native.ode_integrator("osc", _oscillator(), [0.5, 0.5, 1.0], 1e-9, 1e-9, 10000)
+    xs, error, _ = F.run([1.0, 0.0], [7.0, 0.05])
+    assert error is None and np.array_equal(xs[0], xs[1]) and np.all(np.isfinite(xs))
 
 
 @pytest.mark.parametrize("name,kind", [("control-oriented", "acceleration"),

@@ -170,6 +170,10 @@ int snake_dop853(double* t_io, double* x_io, double* h_io, const double* p, int 
     if (rhs(&c, t, x, K[0])) status = NOT_FINITE;
     else if (!(h > 0.0)) h = first_step(&c, t, grid[n_out - 1] - t, x, K, y, rtol, atol);
     while (status == DONE && k < n_out) {
+        if (grid[k] <= t) {            /* an output time repeated: the state again */
+            memcpy(xout + (size_t)k * NX, x, sizeof(double) * NX);
+            k++; continue;
+        }
         if (c.nfev >= max_fev) { status = BUDGET; break; }
         if (since_output >= max_steps) { status = TOO_MUCH_WORK; break; }
         if (h < 16.0 * DBL_EPSILON * fmax(fabs(t), 1.0)) {
