@@ -1,7 +1,7 @@
 """The hot paths compiled against ``--no-compile``, each side in its own process.
 
     python benchmarks/hotpaths.py            # sweep, Floquet, calibration; one JSON object
-    python benchmarks/hotpaths.py --quick    # 27-gait sweep, small gait set
+    python benchmarks/hotpaths.py --quick    # 27-gait sweep, small calibration designs
 
 ``benchmarks/run.py`` runs this too (its ``hot_paths`` entry). Every ratio is
 of two timings taken in this run, on this machine, in fresh processes that share
@@ -18,9 +18,15 @@ one temporary cache folder, so each side runs as a user runs it:
   closed loop's variational equations (control-oriented,
   ``snakeocp.analysis.reduced_monodromy``) or adjoint sensitivities on the
   compiled DAE (complex);
-* ``calibrate``: ``snakeocp calibrate --json`` (defaults: constant fit on
-  ``--gait-set default``) as a whole process: VM, the first compiled run (cold
-  cache: what compiling costs on top) and a warm compiled run.
+* ``calibrate``: the default calibration, ``snakeocp calibrate --json --out
+  FILE`` (the gait schedule: 80 training and 16 held-out gaits; ``--quick``:
+  ``--train-sobol 1 --heldout-interior 0``, 18 and 12) as a whole process: VM,
+  the first compiled run (cold cache: what compiling costs on top) and a warm
+  compiled run, and the largest difference of any number in the two JSON
+  objects;
+* ``calibrate_constant``: the constant fit, ``snakeocp calibrate --constant
+  --gait-set default`` (``small`` with ``--quick``), the same three runs, and
+  the largest relative difference of its fitted coefficients.
 """
 
 from __future__ import annotations
@@ -136,23 +142,62 @@ def bench_floquet(cache: Path) -> dict:
     return out
 
 
-def bench_calibrate(cache: Path, gait_set: str, schedule: bool = False) -> dict:
+def _numbers(obj, prefix=""):
+    """Every number of a JSON object, by its path (timings left out)."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if "time" not in k and "wall" not in k:
+                yield from _numbers(v, f"{prefix}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _numbers(v, f"{prefix}[{i}]")
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        yield prefix, float(obj)
+
+
+def _three_runs(cmd, cache: Path) -> tuple[dict, dict]:
+    """VM, cold-cache compiled, warm compiled: ``(timings, {"vm": json, "compiled": json})``."""
     vm_env, co_env = _envs(cache)
-    cmd = [sys.executable, "-m", "snakeocp", "calibrate", "--gait-set", gait_set, "--json",
-           "--no-progress"]
-    if schedule:
-        cmd = [sys.executable, "-m", "snakeocp", "calibrate", "--schedule", "--json",
-               "--no-progress", "--out", str(cache.parent / "fitted.toml"), "--overwrite"]
     vm, t_vm = _child(cmd, vm_env)
-    cold, t_cold = _child(cmd, co_env)
+    _, t_cold = _child(cmd, co_env)
     co, t_co = _child(cmd, co_env)
-    out = {"vm_s": t_vm, "cold_cache_s": t_cold, "compiled_s": t_co,
-           "compiled_over_vm": t_vm / t_co, "cold_cache_extra_s": t_cold - t_vm}
-    if not schedule:
-        a, b = vm["coefficients"], co["coefficients"]
-        out["max_coefficient_rel_difference"] = max(
-            abs(a[k]["value"] - b[k]["value"]) / abs(a[k]["value"]) for k in a
-            if isinstance(a[k], dict) and a[k].get("value"))
+    return ({"vm_s": t_vm, "cold_cache_s": t_cold, "compiled_s": t_co,
+             "compiled_over_vm": t_vm / t_co, "cold_cache_extra_s": t_cold - t_vm},
+            {"vm": vm, "compiled": co})
+
+
+def bench_calibrate(cache: Path, quick: bool = False) -> dict:
+    """The default calibration (the gait schedule), compiled against ``--no-compile``.
+
+    Args:
+        cache: the cache folder of the compiled processes.
+        quick: a small training and held-out design.
+    """
+    out_file = cache.parent / "fitted.toml"
+    cmd = [sys.executable, "-m", "snakeocp", "calibrate", "--json", "--no-progress",
+           "--out", str(out_file), "--overwrite"]
+    if quick:
+        cmd += ["--train-sobol", "1", "--heldout-interior", "0"]
+    out, runs = _three_runs(cmd, cache)
+    a, b = dict(_numbers(runs["vm"])), dict(_numbers(runs["compiled"]))
+    out["numbers_compared"] = len(a)
+    out["same_keys"] = set(a) == set(b)
+    out["max_number_difference"] = max((abs(a[k] - b[k]) for k in a if k in b), default=0.0)
+    return out
+
+
+def bench_calibrate_constant(cache: Path, gait_set: str) -> dict:
+    """The constant fit (``--constant``), compiled against ``--no-compile``.
+
+    Args:
+        cache: the cache folder of the compiled processes.
+        gait_set: the gait set to generate and fit.
+    """
+    cmd = [sys.executable, "-m", "snakeocp", "calibrate", "--constant", "--gait-set",
+           gait_set, "--json", "--no-progress"]
+    out, runs = _three_runs(cmd, cache)
+    a, b = runs["vm"]["coefficients"], runs["compiled"]["coefficients"]
+    out["max_coefficient_rel_difference"] = max(abs(a[k] - b[k]) / abs(a[k]) for k in a)
     return out
 
 
@@ -160,7 +205,7 @@ def run(quick: bool = False, calibrate: bool = True) -> dict:
     """Every hot path, compiled against ``--no-compile``.
 
     Args:
-        quick: 27-gait sweep and the small gait set.
+        quick: 27-gait sweep and small calibration designs.
         calibrate: include the calibration (minutes).
     """
     result = {"load_average": list(os.getloadavg())}
@@ -178,17 +223,22 @@ def run(quick: bool = False, calibrate: bool = True) -> dict:
             f"({s['compiled_over_vm']:.2f}x); cold cache {s['cold_cache_wall_s']:.1f} s, "
             f"compiling run {s['compiling_run_wall_s']:.1f} s, against {s['vm_wall_s']:.1f} s")
         if calibrate:
-            result["calibrate"] = bench_calibrate(cache, "small" if quick else "default")
-            c = result["calibrate"]
-            say(f"calibrate: VM {c['vm_s']:.1f} s, compiled {c['compiled_s']:.1f} s "
-                f"({c['compiled_over_vm']:.2f}x), cold cache {c['cold_cache_s']:.1f} s")
+            result["calibrate"] = bench_calibrate(cache, quick)
+            result["calibrate_constant"] = bench_calibrate_constant(
+                cache, "small" if quick else "default")
+            for key, what in (("calibrate", "calibrate (gait schedule, the default)"),
+                              ("calibrate_constant", "calibrate --constant")):
+                c = result[key]
+                say(f"{what}: VM {c['vm_s']:.1f} s, compiled {c['compiled_s']:.1f} s "
+                    f"({c['compiled_over_vm']:.2f}x), cold cache {c['cold_cache_s']:.1f} s")
     result["load_average_end"] = list(os.getloadavg())
     return result
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="27-gait sweep, small gait set")
+    ap.add_argument("--quick", action="store_true",
+                    help="27-gait sweep, small calibration designs")
     ap.add_argument("--no-calibrate", action="store_true", help="skip the calibration")
     args = ap.parse_args(argv)
     sys.stdout.write(json.dumps(run(args.quick, not args.no_calibrate)) + "\n")

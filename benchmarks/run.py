@@ -25,9 +25,10 @@ Every figure is a ratio of two timings taken in this run, on this machine:
   actuator-torque function compiled by CasADi's JIT (gcc -O1), compile time
   reported beside the gain.
 * ``hot_paths`` (``hotpaths.py``): the sweep (one worker), the Floquet
-  monodromy and ``snakeocp calibrate`` compiled against ``--no-compile``, each
-  side in fresh processes, with what a cold cache costs
-  (``*_compiled_over_no_compile``, ``calibrate_cold_cache_extra_s``).
+  monodromy, the default ``snakeocp calibrate`` (the gait schedule) and
+  ``calibrate --constant`` compiled against ``--no-compile``, each side in
+  fresh processes, with what a cold cache costs (``*_compiled_over_no_compile``,
+  ``calibrate_cold_cache_extra_s``).
 
 Human-readable output and the time breakdown go to stderr.
 """
@@ -577,9 +578,11 @@ def main(argv=None) -> int:
         result["sweep_compiled_over_no_compile"] = hp["sweep"]["compiled_over_vm"]
         for name, f in hp["floquet"].items():
             result[f"{name}_floquet_compiled_over_no_compile"] = f["compiled_over_vm"]
-        if "calibrate" in hp:
+        if "calibrate" in hp:       # the default calibration: the gait schedule
             result["calibrate_compiled_over_no_compile"] = hp["calibrate"]["compiled_over_vm"]
             result["calibrate_cold_cache_extra_s"] = hp["calibrate"]["cold_cache_extra_s"]
+            result["calibrate_constant_compiled_over_no_compile"] = \
+                hp["calibrate_constant"]["compiled_over_vm"]
     result["machine"]["load_average_end"] = list(os.getloadavg())
     sys.stdout.write(json.dumps(result) + "\n")
     return 0

@@ -133,3 +133,35 @@ def test_fit_is_unchanged_by_the_assembled_derivatives(data):
     assert solver.stats()["success"]
     z_ref = np.array(sol["x"]).ravel()[:nz]
     assert np.max(np.abs(res.z - z_ref)) < 1e-9, res.z - z_ref
+
+
+def test_assembled_residual_jacobian_equals_casadi_ad(data):
+    """``residual(x) -> (r, dr/dx)``, the report's sensitivities, against AD."""
+    prob = _problem(data, filter="all")
+    x, _, _ = _point(prob)
+    b = prob.build()
+    xv = ca.vertcat(b["z"], b["w"])
+    ref = ca.Function("r", [xv], [b["r"], ca.jacobian(b["r"], xv)])(x)
+    got = ShootingDerivatives(prob).residual(x)
+    for a, g in zip(ref, got):
+        assert _rel(ca.DM(a), ca.DM(g)) < 1e-12
+
+
+def test_assembled_objective_and_gradient_equal_the_graph(data):
+    """The NLP handed to IPOPT (f, g through the compiled blocks) and grad_f against
+    the problem's own graph and CasADi's AD."""
+    prob = _problem(data)
+    x, _, _ = _point(prob)
+    b = prob.build()
+    xv = ca.vertcat(b["z"], b["w"])
+    ref = ca.Function("r", [xv], [0.5 * b["cost"], b["g"], ca.gradient(0.5 * b["cost"], xv)])(x)
+    d = ShootingDerivatives(prob)
+    nlp = d.nlp()
+    f, g = ca.Function("n", [nlp["x"]], [nlp["f"], nlp["g"]])(x)
+    f2, grad = d.grad_f(x, np.zeros(0))
+    for a, got in zip(ref, (f, g, grad)):
+        assert _rel(ca.DM(a), ca.DM(got)) < 1e-12
+    assert float(f2) == float(f)
+    # IPOPT copies grad_f as a dense column: a structurally sparse one (f does not
+    # depend on z) made the fit run off to 3000 iterations
+    assert d.grad_f.sparsity_out("grad_f_x").is_dense()

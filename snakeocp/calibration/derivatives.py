@@ -32,7 +32,19 @@ import numpy as np
 
 from ..compiled import compile_function
 
-__all__ = ["ShootingDerivatives"]
+__all__ = ["ShootingDerivatives", "sparse_matrix"]
+
+
+def sparse_matrix(a) -> ca.DM:
+    """A numpy array as a sparse DM of its nonzeros (what ``sparsify(DM(a))`` gives,
+    without converting every entry of a large, mostly empty array).
+
+    Args:
+        a: a 2-D array.
+    """
+    a = np.asarray(a, dtype=float)
+    rows, cols = np.nonzero(a)
+    return ca.DM.triplet(rows.tolist(), cols.tolist(), ca.DM(a[rows, cols]), *a.shape)
 
 
 def _nonzeros(m):
@@ -45,10 +57,12 @@ def _nonzeros(m):
 class _Blocks:
     """The compiled derivatives of one run key's step and output Functions.
 
-    ``step(s, ju, zl, h) -> (sf, J)``, ``step_hess(s, ju, zl, h, lam) -> H``,
-    ``out(s, jn, zl) -> (y, J)``, ``out_hess(s, jn, zl, c) -> H``: Jacobians and
-    upper triangles of the Hessians with respect to ``[s; zl]`` as nonzero
-    columns, their patterns in ``*_pattern`` (rows, cols).
+    ``step_value(s, ju, zl, h) -> sf`` and ``out_value(s, jn, zl) -> y`` (the step
+    and the outputs themselves), ``step(s, ju, zl, h) -> (sf, J)``,
+    ``step_hess(s, ju, zl, h, lam) -> H``, ``out(s, jn, zl) -> (y, J)``,
+    ``out_hess(s, jn, zl, c) -> H``: Jacobians and upper triangles of the
+    Hessians with respect to ``[s; zl]`` as nonzero columns, their patterns in
+    ``*_pattern`` (rows, cols).
     """
 
     def __init__(self, fs: ca.Function, fy: ca.Function):
@@ -64,6 +78,11 @@ class _Blocks:
         c = ca.SX.sym("c", y.numel())
         ynz, *self.out_pattern = _nonzeros(ca.jacobian(y, vo))
         yhnz, *self.out_hess_pattern = _nonzeros(ca.triu(ca.hessian(ca.dot(c, y), vo)[0]))
+        # the step and the outputs themselves (f and g of the NLP), with their Jacobians
+        # so that CasADi can differentiate the NLP where it wants to (nlpsol builds
+        # its nlp_grad Function from it; IPOPT's derivatives are the ones below)
+        self.step_value = compile_function(fs, with_jacobian=True)
+        self.out_value = compile_function(fy, with_jacobian=True)
         self.step = compile_function(ca.Function(
             "calibration_step_jac", [s, ju, zl, h], [sf, jnz]), with_jacobian=False)
         self.step_hess = compile_function(ca.Function(
@@ -125,7 +144,8 @@ def _pattern_indices(index: np.ndarray, pattern, row_of=None):
 
 
 class ShootingDerivatives:
-    """``jac_g`` and ``hess_lag`` Functions of a calibration NLP for ``casadi.nlpsol``.
+    """``jac_g`` and ``hess_lag`` Functions of a calibration NLP for ``casadi.nlpsol``,
+    and ``residual(x) -> (r, dr/dx)`` for the sensitivities of the report.
 
     Args:
         problem: the :class:`~.shooting.CalibrationProblem` (its :meth:`build` NLP).
@@ -140,17 +160,33 @@ class ShootingDerivatives:
         self._problem, self._b, self._nz, self._nx, self._scale = problem, b, nz, nx, scale
         self._x = x
         self._runs = self._layout(problem, nz)
-        self.blocks = {}
-        for run in problem.runs:
+        self.blocks, by_graph = {}, {}
+        for run in problem.runs:          # runs whose graphs agree share one set of blocks
             key = problem.layout.run_key(run)
             if key not in self.blocks:
-                self.blocks[key] = _Blocks(*problem.local_functions(run))
+                fs, fy = problem.local_functions(run)
+                graph = fs.serialize() + fy.serialize()
+                if graph not in by_graph:
+                    by_graph[graph] = _Blocks(fs, fy)
+                self.blocks[key] = by_graph[graph]
+        self._wa, self._ref = self._filters()
+        self._Y, self._Jy = self._outputs()
         self.jac_g = self._jacobian()
         self.hess_lag = self._hessian()
+        self.residual = self._residual()
+        self.grad_f = self._gradient()
+
+    def nlp(self) -> dict:
+        """The NLP for ``casadi.nlpsol``, ``{"x", "f", "g"}``, evaluated through the
+        compiled blocks: the same functions as :meth:`CalibrationProblem.build`'s."""
+        return {"x": self._x, "f": self._f, "g": self._g}
 
     def options(self) -> dict:
-        """The ``nlpsol`` options: ``{"jac_g": ..., "hess_lag": ...}``."""
-        return {"jac_g": self.jac_g, "hess_lag": self.hess_lag}
+        """The ``nlpsol`` options: ``grad_f``, ``jac_g`` and ``hess_lag``, and no
+        multipliers of the (empty) parameter vector, which CasADi would get by
+        differentiating :meth:`nlp` (its compiled blocks carry no derivatives)."""
+        return {"grad_f": self.grad_f, "jac_g": self.jac_g, "hess_lag": self.hess_lag,
+                "calc_lam_p": False}
 
     @staticmethod
     def _layout(problem, nz: int) -> list[dict]:
@@ -162,7 +198,8 @@ class ShootingDerivatives:
         n_cont = n_w
         for run, K in zip(problem.runs, sizes):
             interval, sample = _run_indices(ns, nz, K, off_w, off_z)
-            out.append(dict(run=run, a=problem.run_arrays(run), K=K, ns=ns, w=off_w,
+            a = problem.run_arrays(run)
+            out.append(dict(run=run, a=a, ju=ca.DM(a.ju), jn=ca.DM(a.jn), K=K, ns=ns, w=off_w,
                             z=off_z, c=off_c, t=n_cont + off_t, sample0=off_s,
                             interval=interval, sample=sample))
             off_w += ns * (K - 1)
@@ -203,72 +240,117 @@ class ShootingDerivatives:
             blk = self.blocks[self._problem.layout.run_key(r["run"])]
             X, Z = self._nodes(r)
             K, a = r["K"], r["a"]
-            sf, jv = blk.step.map(K - 1)(X[:, :-1], ca.DM(a.ju), Z, a.h)
+            _, jv = blk.step.map(K - 1)(X[:, :-1], r["ju"], Z, a.h)
+            sf = blk.step_value.map(K - 1)(X[:, :-1], r["ju"], Z, a.h)
             cont.append(ca.vec(sf - X[:, 1:]))
             tie.append(ca.vec(Z - ca.repmat(z, 1, K - 1)))
             base = r["c"] + r["ns"] * np.arange(K - 1)
             rows, cols = _pattern_indices(r["interval"], blk.step_pattern, base)
             trip.add(jv, rows, cols)
-        g = ca.vertcat(*cont, *tie)
+        g = self._g = ca.vertcat(*cont, *tie)
         J = trip.matrix((g.shape[0], self._nx)) + self._linear_part()
         p = ca.MX.sym("p", 0, 1)
         return ca.Function("nlp_jac_g", [self._x, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
 
-    # ---------------------------------------------------------------- Hessian
-    def _output_weights(self):
-        """Per channel: ``M_c`` over every sample of every run (sparse DM) and the
-        stacked references."""
-        n_cols = self._b["n_cols"]
-        wv = self._problem.weights.vector()
-        M, ref = [], []
-        for c in range(3):
-            blocks = [ca.sparsify(ca.DM(r["a"].A[c].T @ r["a"].A[c])) for r in self._runs]
-            M.append(ca.diagcat(*blocks) * (2 * self._scale * wv[c] ** 2 / n_cols))
-            ref.append(np.concatenate([r["a"].Y[c] for r in self._runs]))
-        return M, ref
-
-    def _hessian(self) -> ca.Function:
-        lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", self._b["g"].shape[0])
+    # ---------------------------------------------------------------- outputs
+    def _outputs(self):
+        """``Y`` (3, all samples of every run) and, per channel, ``dY_c/dx`` (sparse MX)."""
         n_s = sum(r["K"] for r in self._runs)
         Y, Jy = [], [_Triplets() for _ in range(3)]
-        H = _Triplets()
         for r in self._runs:
             blk = self.blocks[self._problem.layout.run_key(r["run"])]
             X, Z = self._nodes(r)
-            K, a, ns = r["K"], r["a"], r["ns"]
-            lam = ca.reshape(lam_g[r["c"]:r["c"] + ns * (K - 1)], ns, K - 1)
-            hv = blk.step_hess.map(K - 1)(X[:, :-1], ca.DM(a.ju), Z, a.h, lam)
-            rows, cols = _pattern_indices(r["interval"], blk.step_hess_pattern)
-            H.add(hv, rows, cols, upper=True)
-            Zs = ca.horzcat(Z[:, 0], Z)
-            y, jv = blk.out.map(K)(X, ca.DM(a.jn), Zs)
+            K = r["K"]
+            y, jv = blk.out.map(K)(X, r["jn"], ca.horzcat(Z[:, 0], Z))
             Y.append(y)
             pr, pc = blk.out_pattern
             sample_rows = r["sample0"] + np.arange(K)
             for c in range(3):
                 sel = np.flatnonzero(pr == c)
                 rows = np.repeat(sample_rows[:, None], sel.size, axis=1)
-                cols = r["sample"][:, pc[sel]]
-                Jy[c].add(jv[sel.tolist(), :], rows, cols)
-        M, ref = self._output_weights()
-        Yall = ca.horzcat(*Y)
-        G = ca.vertcat(*[ca.mtimes(M[c], (Yall[c, :] - ca.DM(ref[c]).T).T).T
-                         for c in range(3)]) * lam_f
+                Jy[c].add(jv[sel.tolist(), :], rows, r["sample"][:, pc[sel]])
+        return ca.horzcat(*Y), [J.matrix((n_s, self._nx)) for J in Jy]
+
+    def _filters(self):
+        """Per channel, over every sample of every run: ``w_c A_c`` (sparse DM, one
+        block per run) and the stacked references ``Y_c^ref``."""
+        wv = self._problem.weights.vector()
+        WA = [ca.diagcat(*[sparse_matrix(r["a"].A[c]) for r in self._runs]) * wv[c]
+              for c in range(3)]
+        ref = [ca.DM(np.concatenate([r["a"].Y[c] for r in self._runs])) for c in range(3)]
+        return WA, ref
+
+    def _weights(self) -> list:
+        """``M_c = 2 s/n (w_c A_c)' (w_c A_c)``: ``f = s/n sum_c |w_c A_c (Y_c - ref_c)|^2``
+        has the gradient ``sum_c J_Y,c' M_c (Y_c - ref_c)`` and the Gauss-Newton part
+        ``sum_c J_Y,c' M_c J_Y,c`` of its Hessian."""
+        return [ca.mtimes(self._wa[c].T, self._wa[c]) * (2 * self._scale / self._b["n_cols"])
+                for c in range(3)]
+
+    def _objective(self):
+        """``f`` through the compiled outputs alone (no Jacobian evaluated)."""
+        Y = []
+        for r in self._runs:
+            blk = self.blocks[self._problem.layout.run_key(r["run"])]
+            X, Z = self._nodes(r)
+            Y.append(blk.out_value.map(r["K"])(X, r["jn"], ca.horzcat(Z[:, 0], Z)))
+        Y = ca.horzcat(*Y)
+        return sum(ca.sumsqr(ca.mtimes(self._wa[c], Y[c, :].T - self._ref[c]))
+                   for c in range(3)) * (self._scale / self._b["n_cols"])
+
+    def _gradient(self) -> ca.Function:
+        E = [self._Y[c, :].T - self._ref[c] for c in range(3)]
+        f = sum(ca.sumsqr(ca.mtimes(self._wa[c], E[c])) for c in range(3)) \
+            * (self._scale / self._b["n_cols"])
+        self._f = self._objective()
+        M = self._weights()
+        grad = ca.densify(sum(ca.mtimes(self._Jy[c].T, ca.mtimes(M[c], E[c]))
+                              for c in range(3)))       # IPOPT reads it as a dense column
+        p = ca.MX.sym("p", 0, 1)
+        return ca.Function("nlp_grad_f", [self._x, p], [f, grad], ["x", "p"],
+                           ["f", "grad_f_x"])
+
+    def _residual(self) -> ca.Function:
+        """``r(x)`` and ``dr/dx``: the weighted residual of :meth:`CalibrationProblem.build`
+        (per run, the compared samples' channels interleaved)."""
+        Yall, Jy = self._Y, self._Jy
+        WA, ref = self._wa, self._ref
+        rows, cols, off_r, off_c = [], [], 0, 0
+        for r in self._runs:                     # r[3 j + c] of run r is channel c, row j
+            n = r["a"].A[0].shape[0]
+            for c in range(3):
+                rows += (off_r + 3 * np.arange(n) + c).tolist()
+                cols += (c * WA[0].shape[0] + off_c + np.arange(n)).tolist()
+            off_r += 3 * n
+            off_c += n
+        P = ca.DM(ca.Sparsity.triplet(off_r, 3 * off_c, rows, cols), 1.0)
+        res = ca.vertcat(*[ca.mtimes(WA[c], Yall[c, :].T - ref[c]) for c in range(3)])
+        jac = ca.vertcat(*[ca.mtimes(WA[c], Jy[c]) for c in range(3)])
+        return ca.Function("nlp_residual", [self._x], [ca.mtimes(P, res), ca.mtimes(P, jac)],
+                           ["x"], ["r", "jac_r_x"])
+
+    # ---------------------------------------------------------------- Hessian
+    def _hessian(self) -> ca.Function:
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", self._b["g"].shape[0])
+        H = _Triplets()
+        Yall, Jy, ref, M = self._Y, self._Jy, self._ref, self._weights()
+        G = ca.vertcat(*[ca.mtimes(M[c], Yall[c, :].T - ref[c]).T for c in range(3)]) * lam_f
         off = 0
         for r in self._runs:
             blk = self.blocks[self._problem.layout.run_key(r["run"])]
             X, Z = self._nodes(r)
-            K = r["K"]
-            hy = blk.out_hess.map(K)(X, ca.DM(r["a"].jn), ca.horzcat(Z[:, 0], Z),
+            K, a, ns = r["K"], r["a"], r["ns"]
+            lam = ca.reshape(lam_g[r["c"]:r["c"] + ns * (K - 1)], ns, K - 1)
+            hv = blk.step_hess.map(K - 1)(X[:, :-1], r["ju"], Z, a.h, lam)
+            H.add(hv, *_pattern_indices(r["interval"], blk.step_hess_pattern), upper=True)
+            hy = blk.out_hess.map(K)(X, r["jn"], ca.horzcat(Z[:, 0], Z),
                                      G[:, off:off + K])
-            rows, cols = _pattern_indices(r["sample"], blk.out_hess_pattern)
-            H.add(hy, rows, cols, upper=True)
+            H.add(hy, *_pattern_indices(r["sample"], blk.out_hess_pattern), upper=True)
             off += K
         Hm = H.matrix((self._nx, self._nx))
         for c in range(3):
-            J = Jy[c].matrix((n_s, self._nx))
-            Hm = Hm + ca.triu(ca.mtimes(J.T, ca.mtimes(M[c] * lam_f, J)))
+            Hm = Hm + ca.triu(ca.mtimes(Jy[c].T, ca.mtimes(M[c] * lam_f, Jy[c])))
         p = ca.MX.sym("p", 0, 1)
         return ca.Function("nlp_hess_l", [self._x, p, lam_f, lam_g], [Hm],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])

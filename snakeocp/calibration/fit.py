@@ -51,7 +51,6 @@ from ..nlp import Kept, NlpOptions, NlpOutcome, solve_nlp
 from ..params import ControlOrientedParams
 from ..status import RAISE_ON_FAILURE, Status, check_result
 from .data import CalibrationData
-from .derivatives import ShootingDerivatives
 from .parameterisation import (AMPLITUDE_MAP_MODES, COEFFICIENTS, PAPER_AMPLITUDE_MAP,
                                Parameterisation, per_pattern)
 from .shooting import FILTERS, CalibrationProblem, FitWeights
@@ -280,18 +279,17 @@ def _solve(problem: CalibrationProblem, z0, w0, bound_factor: float, hessian: st
     b = problem.build()
     nz, nw = z0.size, w0.size
     xvar = ca.vertcat(b["z"], b["w"])
-    structured = ShootingDerivatives(problem, scale=0.5)     # f = cost / 2, below
-    extra = {"jac_g": structured.jac_g, "hess_lag": structured.hess_lag}
+    structured = problem.derivatives()          # f = cost / 2 and g, with their derivatives
+    extra = structured.options()
     if hessian == "gauss-newton":
         extra["hess_lag"] = _gauss_newton_hessian(b, xvar)
     bound = math.log(bound_factor)
     lbx = np.concatenate([np.full(nz, -bound), np.full(nw, -np.inf)])
     ubx = np.concatenate([np.full(nz, bound), np.full(nw, np.inf)])
     cost_fn = ca.Function("c", [xvar], [b["cost"]])
-    outcome = solve_nlp({"x": xvar, "f": 0.5 * b["cost"], "g": b["g"]},
-                        np.concatenate([z0, w0]), options=options, lbx=lbx, ubx=ubx,
-                        lbg=0.0, ubg=0.0, casadi_options=extra, name="calibration",
-                        partial=partial and (lambda out: partial(out, cost_fn)))
+    outcome = solve_nlp(structured.nlp(), np.concatenate([z0, w0]), options=options,
+                        lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0, casadi_options=extra,
+                        name="calibration", partial=partial and (lambda out: partial(out, cost_fn)))
     return outcome, cost_fn
 
 

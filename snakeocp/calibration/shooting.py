@@ -27,6 +27,7 @@ import numpy as np
 from ..closedloop import body_vector_field, full_state, joint_and_body_indices, joint_motion
 from ..models.base import Model
 from .data import GaitRun
+from .derivatives import ShootingDerivatives, sparse_matrix
 from .parameterisation import Parameterisation
 
 __all__ = ["CalibrationProblem", "FILTERS", "FitWeights", "period_filter_matrix"]
@@ -257,7 +258,7 @@ class CalibrationProblem:
             tie.append(ca.vec(Zc - ca.repmat(z, 1, K - 1)))
             Ym = fy.map(K)(X, ca.DM(a.jn), ca.horzcat(Zc[:, 0], Zc))
             D = ca.mtimes(ca.diag(Wv), Ym - ca.DM(a.Y))
-            E = ca.vertcat(*[ca.mtimes(D[c, :], ca.sparsify(ca.DM(a.A[c].T)))
+            E = ca.vertcat(*[ca.mtimes(D[c, :], sparse_matrix(a.A[c].T))
                              for c in range(3)])
             resid.append(ca.vec(E))
             nodes.append(W)
@@ -350,15 +351,25 @@ class CalibrationProblem:
         """
         import scipy.sparse.linalg as spla
 
-        b = self.build()
-        fn = ca.Function("sens", [b["z"], b["w"]],
-                         [b["r"], ca.jacobian(b["g"], b["w"]), ca.jacobian(b["g"], b["z"]),
-                          ca.jacobian(b["r"], b["w"]), ca.jacobian(b["r"], b["z"])])
-        r, gw, gz, rw, rz = fn(zval, wval)
-        gw = _csc(gw)
-        dw = np.asarray(spla.spsolve(gw, _csc(gz).toarray())).reshape(gw.shape[0], -1)
-        J = np.array(ca.DM(rz)) - _csc(rw) @ dw
+        d = self.derivatives()
+        x = np.concatenate([np.asarray(zval, dtype=float).ravel(),
+                            np.asarray(wval, dtype=float).ravel()])
+        nz = self.layout.size
+        _, jg = d.jac_g(x, np.zeros(0))
+        r, jr = d.residual(x)
+        jg, jr = _csc(jg), _csc(jr)
+        gw = jg[:, nz:].tocsc()
+        dw = np.asarray(spla.spsolve(gw, jg[:, :nz].toarray())).reshape(gw.shape[0], -1)
+        J = jr[:, :nz].toarray() - jr[:, nz:] @ dw
         return np.array(r).ravel(), np.asarray(J)
+
+    def derivatives(self):
+        """The constraint Jacobian, Lagrangian Hessian (objective ``cost / 2``) and
+        residual Jacobian assembled from compiled interval blocks
+        (:class:`~.derivatives.ShootingDerivatives`, built once)."""
+        if "derivatives" not in self._built:
+            self._built["derivatives"] = ShootingDerivatives(self, scale=0.5)
+        return self._built["derivatives"]
 
 
 def _csc(m):
