@@ -123,3 +123,48 @@ def test_the_sideslip_is_what_the_linear_loop_needs_to_match_the_floquet_pair(la
     assert abs(slowest(slip) - rate) < 0.01, (slowest(slip), rate)
     assert abs(slowest(0.0) - rate) > 0.03, (slowest(0.0), rate)
     assert math.isclose(abs(rate.imag), abs(slowest(slip).imag), abs_tol=0.01)
+
+
+# ------------------------------------------------------- a schedule's turn drag in the loop
+def test_turn_drag_in_the_loop_is_the_schedules_coefficients_at_the_laws_offset(lateral):
+    """With a turn drag the outer loop's accelerations at a state are those of the
+    plain loop run with calibration.turn_drag_params at r = phi_0(x) / alpha (c_t and
+    c_n raised alike), to 1e-12; without it the law and its graph are unchanged."""
+    import dataclasses
+
+    from snakeocp.calibration.scheduled_run import turn_drag_params
+    from snakeocp.closedloop.outer import outer_loop_functions
+    from snakeocp.gaits import gait_parameter_vector
+    from snakeocp.guidance import start_state
+
+    s = lateral
+    plain = s.law
+    drag = dataclasses.replace(plain, turn_drag=6.0, amplitude=s.gait.amplitude)
+    assert plain.structure != drag.structure and len(drag.param_names) == 10
+    m, p = s.model, s.model.params_vector(s.params)
+    rng = np.random.default_rng(13)
+    x = start_state(m, (0.3, 1.2), 0.4) + 0.05 * rng.standard_normal(m.n_x)
+    g = gait_parameter_vector(s.gait, s.controller, m.n_links, 0.0)
+    seg = [0.0, 0.0, 0.0]
+    f_drag, f_plain = (outer_loop_functions(m, law) for law in (drag, plain))
+    w_drag, w_plain = drag.parameter_vector(seg), plain.parameter_vector(seg)
+    phi0 = float(f_drag["signals"](1.3, x, g, w_drag, p)[0])
+    assert abs(phi0) > 1e-3
+    q = m.params_vector(turn_drag_params(s.params, 6.0, phi0 / s.gait.amplitude))
+    assert q[m.param_names.index("c_t")] > p[m.param_names.index("c_t")]
+    a = np.array(f_drag["ydot"](1.3, x, g, w_drag, p)).ravel()
+    b = np.array(f_plain["ydot"](1.3, x, g, w_plain, q)).ravel()
+    c = np.array(f_plain["ydot"](1.3, x, g, w_plain, p)).ravel()
+    assert np.max(np.abs(a - b)) < 1e-12 * np.max(np.abs(b))
+    assert np.max(np.abs(a - c)) > 1e-6               # the drag acts
+
+
+def test_turn_drag_is_refused_without_an_amplitude_or_when_negative():
+    from snakeocp.guidance import HeadingController, LineOfSight
+
+    h = HeadingController(0.1)
+    with pytest.raises(ValueError, match="amplitude"):
+        LineOfSight(3.5, h, turn_drag=2.0)
+    with pytest.raises(ValueError, match="turn_drag"):
+        LineOfSight(3.5, h, turn_drag=-1.0, amplitude=0.1)
+    assert LineOfSight(3.5, h).param_names == LineOfSight(3.5, h, amplitude=0.1).param_names

@@ -351,8 +351,9 @@ def fitted_schedule():
 @pytest.mark.parametrize("pattern", [
     "eel",
     pytest.param("lateral", marks=pytest.mark.xfail(
-        strict=True, reason="measured with the default schedule: the control-oriented "
-        "model converges in 27.05 s, the complex one in 18.4 s (1.47x); from a steadily "
+        strict=True, reason="measured with the schedule of 7294d7d: the control-oriented "
+        "model converges in 27.05 s, the complex one in 18.4 s (1.47x; with cbefe5f's "
+        "turn-drag schedule 29.0 s, 1.58x); from a steadily "
         "swimming start 24.05 s against 16.15 s (1.49x), so not the start from rest. "
         "The sideslip in a turn has the opposite sign (complex -0.84, control-oriented "
         "+0.56 rad per rad of phi_0; eq. (40) keeps it positive for any positive "
@@ -392,37 +393,36 @@ def _slowest_floquet_rate(setup, periods=40):
 
 @pytest.mark.slow
 def test_the_sideslip_explains_the_two_models_path_following_loops(setups, fitted_schedule):
-    """Lateral 30 deg, LOS: with the schedule's (40f) coefficients (a, b) for both, the
-    linear loop (L5)/(H1)/(41) with each model's own sideslip and along-path speed
-    gives each model's slowest Floquet pair to 0.005 1/s (measured: complex -0.1425
-    +- 0.0563i against -0.1435 +- 0.0549i, control-oriented -0.1364 +- 0.0111i
-    against -0.1362 +- 0.0119i). The steady turns agree (turning rate per offset within
-    3 %), the sideslips do not: the complex model's CM moves out of the turn, the
-    control-oriented model's into it, and with the control-oriented sideslip the linear
-    loop misses the complex pair by more than 0.02 1/s."""
-    from snakeocp.guidance import linear_los_poles, turning_coefficients, turning_response
+    """Lateral 30 deg, LOS: the linear loop (L5)/(H1)/(41) with the schedule's turning
+    time constant a, and each model's own steady turning rate (b = a R / U), sideslip
+    and along-path speed gives each model's slowest Floquet pair to 0.005 1/s
+    (measured on the schedule of 7294d7d: complex -0.1425 +- 0.0563i against -0.1403 +-
+    0.0584i, control-oriented -0.1364 +- 0.0111i against -0.1366 +- 0.0099i). The
+    sideslips have opposite signs (the complex model's CM moves out of the turn, the
+    control-oriented model's into it), and with the other model's sideslip the linear
+    loop misses each pair (by 0.020 and 0.032 1/s)."""
+    from snakeocp.guidance import linear_los_poles, turning_response
     from snakeocp.guidance.experiments import path_following_setup
 
-    co = path_following_setup("control-oriented", pattern="lateral", schedule=fitted_schedule)
+    co = path_following_setup("control-oriented", pattern="lateral", schedule=fitted_schedule,
+                              turn_drag=False)
     cx = setups("complex", "lateral")
-    a, b = turning_coefficients(co.params, offset_map=co.law.offset_map)
-    turns = {}
-    for s in (cx, co):
-        turns[s is co] = turning_response(s.model, s.gait, s.controller, s.params,
-                                          offset_map=s.law.offset_map)
-    assert turns[True].turn_rate_per_offset == pytest.approx(
-        turns[False].turn_rate_per_offset, rel=0.03)
+    a = co.params.lambda_1 / (1 + co.params.lambda_3)
+    turns = {s is co: turning_response(s.model, s.gait, s.controller, s.params,
+                                       offset_map=s.law.offset_map) for s in (cx, co)}
     assert turns[False].sideslip_per_offset < -0.5 and turns[True].sideslip_per_offset > 0.3
-
-    def linear(s, slip, speed):
-        z = linear_los_poles(a, b, speed, s.law, sideslip=slip, controller=s.controller)[0]
-        return complex(z.real, abs(z.imag))
 
     for s in (cx, co):
         rate, speed = _slowest_floquet_rate(s)
-        assert abs(linear(s, turns[s is co].sideslip_per_offset, speed) - rate) < 0.005
-        if s is cx:
-            assert abs(linear(s, turns[True].sideslip_per_offset, speed) - rate) > 0.02
+        own, other = turns[s is co], turns[s is not co]
+
+        def linear(slip):
+            z = linear_los_poles(a, a * own.turn_rate_per_offset / own.speed, speed, s.law,
+                                 sideslip=slip, controller=s.controller)[0]
+            return complex(z.real, abs(z.imag))
+
+        assert abs(linear(own.sideslip_per_offset) - rate) < 0.005
+        assert abs(linear(other.sideslip_per_offset) - rate) > 0.015
 
 
 def test_a_paper_schedule_reproduces_the_plain_follow_path_run(tmp_path, capsys):

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import casadi as ca
 import numpy as np
 
 from ..gaits import Gait
@@ -63,8 +62,7 @@ def turn_drag_expression(c_t, turn_drag, phi_0, amplitude):
         amplitude: alpha in the units of ``phi_0``.
     """
     r = phi_0 / amplitude
-    return c_t * (1 + turn_drag * r * r) if not isinstance(r, (ca.SX, ca.MX)) else \
-        c_t * (1 + turn_drag * ca.sq(r))
+    return c_t * (1 + turn_drag * r * r)
 
 
 def simulate_scheduled(model, gait: Gait, controller, *, timepts, params: ControlOrientedParams,

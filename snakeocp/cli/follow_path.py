@@ -9,7 +9,7 @@ import numpy as np
 from ._common import (add_json_flag, check_validity, emit_json, given, info, model_params,
                       record_resolved, warn, write_run_result)
 from ._output import Output
-from ._schedule import load_schedule_arg, warn_turn_drag_unapplied
+from ._schedule import load_schedule_arg
 
 #: the files this command writes (checked before the run, see snakeocp.cli._output)
 OUTPUTS = {"out": Output((".csv",))}
@@ -139,8 +139,6 @@ def run(args) -> int:
         params=params, controller=JointPD(args.kp, args.kd), speed=args.speed,
         n_links=args.links, schedule=schedule)
     scheduled = _schedule_details(setup.scheduled)
-    if setup.scheduled is not None:        # phi_0 is the heading law's signal here
-        warn_turn_drag_unapplied(setup.scheduled, "follow-path")
     wn, zeta = triple_pole(setup.speed, setup.law.lookahead)
     heading = HeadingController.design(
         setup.speed, natural_frequency=wn if args.natural_frequency is None
@@ -193,7 +191,7 @@ def _schedule_details(sc):
          f"{sc.joint_amplitude:.6g} m, phi_0 [rad] -> {sc.amplitude_map:.6g} m/rad")
     return {"amplitude_map_m_per_rad": sc.amplitude_map, "alpha_rad": sc.gait.amplitude,
             "joint_amplitude_m": sc.joint_amplitude, "power_factor": sc.power_factor,
-            "inside_envelope": sc.inside}
+            "turn_drag": sc.turn_drag, "inside_envelope": sc.inside}
 
 
 def _stability(args, setup, law, path, res, find_path_orbit):

@@ -31,6 +31,9 @@ The law interface (duck-typed; :class:`snakeocp.guidance.LineOfSight` is one)::
         "joint_offset": phi_0 in the model's joint unit (CasADi scalar),
         "state_derivative": xidot (CasADi column, len(state_names)),
         "amplitude" (optional): alpha in the joint unit, replacing the gait's,
+        "coefficients" (optional): the coefficient vector the robot's dynamics
+            use (an expression of the same size as p, e.g. a drag coefficient
+            that depends on the offset); the law's own expressions see p,
         "signals" (optional): {name: scalar expression} to sample along a run.
 
 Numbers that change from run to run (gains, the path segment) belong in ``w``,
@@ -65,7 +68,8 @@ def outer_loop_symbols(model: Model, law):
 
 
 def _law_terms(model: Model, law, kind: str, t, x, xi, g, w, p):
-    """``(ubar or u, xidot, phi_0, signals)``: the law substituted into the PD."""
+    """``(ubar or u, xidot, phi_0, signals, p_robot)``: the law substituted into the
+    PD, and the coefficients of the robot's dynamics (``p`` unless the law sets them)."""
     terms = law.expressions(model, t, x, xi, w, p)
     phi0 = terms["joint_offset"]
     alpha = terms.get("amplitude", g[0])
@@ -75,7 +79,11 @@ def _law_terms(model: Model, law, kind: str, t, x, xi, g, w, p):
     if xidot.shape[0] != len(law.state_names):
         raise ValueError(f"the law's state_derivative has {xidot.shape[0]} entries but "
                          f"it names {len(law.state_names)} states {law.state_names}")
-    return command, xidot, phi0, dict(terms.get("signals", {}))
+    p_robot = terms.get("coefficients", p)
+    if p_robot.shape != p.shape:
+        raise ValueError(f"the law's coefficients have shape {p_robot.shape}, the model's "
+                         f"{p.shape}")
+    return command, xidot, phi0, dict(terms.get("signals", {})), p_robot
 
 
 def outer_loop_functions(model: Model, law, kind: str = "acceleration") -> dict:
@@ -97,11 +105,11 @@ def outer_loop_functions(model: Model, law, kind: str = "acceleration") -> dict:
 
 def _build_outer_functions(model: Model, law, kind: str) -> dict:
     t, x, xi, g, w, p = outer_loop_symbols(model, law)
-    command, xidot, phi0, signals = _law_terms(model, law, kind, t, x, xi, g, w, p)
-    vdot, u = realised_motion(model, kind, t, x, command, p)
+    command, xidot, phi0, signals, p_robot = _law_terms(model, law, kind, t, x, xi, g, w, p)
+    vdot, u = realised_motion(model, kind, t, x, command, p_robot)
     y = ca.vertcat(x, xi)
     args, names = [t, y, g, w, p], ["t", "y", "g", "w", "p"]
-    ydot = ca.vertcat(model.kinematics(x, p), vdot, xidot)
+    ydot = ca.vertcat(model.kinematics(x, p_robot), vdot, xidot)
     sig_names = ["joint_offset", *signals]
     return {
         "ydot": ca.Function("outer_closed_loop", args, [ydot], names, ["ydot"]),
@@ -145,14 +153,14 @@ def _new_outer_integrator(model, law, kind, grid, rtol, atol, max_steps,
     _, x, xi, g, w, p = outer_loop_symbols(model, law)
     seg = ca.SX.sym("seg", 2)                       # [t_start, duration]
     t = seg[0] + tau * seg[1]
-    command, xidot, _, _ = _law_terms(model, law, kind, t, x, xi, g, w, p)
+    command, xidot, _, _, p_robot = _law_terms(model, law, kind, t, x, xi, g, w, p)
     if kind == "acceleration":
-        dae = commanded_acceleration_dae(model, x, p, command, time_scale=seg[1])
+        dae = commanded_acceleration_dae(model, x, p_robot, command, time_scale=seg[1])
     else:
         vdot = ca.SX.sym("z", model.n_q)
         dae = {"x": x, "z": vdot,
-               "ode": seg[1] * ca.vertcat(model.kinematics(x, p), vdot),
-               "alg": model.residual(x, vdot, command, p)}
+               "ode": seg[1] * ca.vertcat(model.kinematics(x, p_robot), vdot),
+               "alg": model.residual(x, vdot, command, p_robot)}
     dae["x"] = ca.vertcat(x, xi)
     dae["ode"] = ca.vertcat(dae["ode"], seg[1] * xidot)
     dae.update(p=ca.vertcat(p, g, w, seg), t=tau)

@@ -86,7 +86,8 @@ def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = 
                          integral_gain: float | None = None, speed: float | None = None,
                          natural_frequency: float | None = None, damping: float | None = None,
                          offset_limit: float = DEFAULT_OFFSET_LIMIT,
-                         offset_map: float | None = None) -> LineOfSight:
+                         offset_map: float | None = None,
+                         turn_drag: float = 0.0) -> LineOfSight:
     """LOS or ILOS with the heading controller designed on (40f) at the gait's speed.
 
     Defaults (docs/path-following.md): ``Delta`` = 2.5 robot lengths;
@@ -106,6 +107,9 @@ def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = 
         offset_limit: saturation of phi_0 [rad, revolute-equivalent].
         offset_map: the model's joint offset per radian of phi_0 (a gait schedule's
             amplitude map); None: the joint layout's equivalence.
+        turn_drag: a gait schedule's turn drag kappa (0: none), applied with the
+            gait's amplitude (:class:`LineOfSight`); the design is unchanged by it
+            (the design speed is the straight gait's).
     """
     if guidance not in GUIDANCE_KINDS:
         raise ValueError(f"guidance must be one of {GUIDANCE_KINDS}, got {guidance!r}")
@@ -127,10 +131,12 @@ def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = 
     except ValueError as err:
         raise ValueError(f"{err} (lookahead Delta = {delta!r} m, design speed U = {U!r} "
                          "m/s)") from None
+    drag = {"turn_drag": float(turn_drag), "amplitude": float(gait.amplitude)} if turn_drag \
+        else {}
     if guidance == "los":
         if integral_gain:
             raise ValueError("an integral gain sigma needs guidance='ilos'")
-        return LineOfSight(delta, heading, design_speed=U, offset_map=offset_map)
+        return LineOfSight(delta, heading, design_speed=U, offset_map=offset_map, **drag)
     sigma = 0.25 * U if integral_gain is None else float(integral_gain)
     return LineOfSight(delta, heading, sigma, integral=True, design_speed=U,
-                       offset_map=offset_map)
+                       offset_map=offset_map, **drag)

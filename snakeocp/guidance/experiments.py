@@ -16,6 +16,8 @@ whose amplitude is then the complex model's joint angle mapped by the schedule's
 amplitude map ``k`` [m/rad]; the heading controller's offset ``phi_0``
 (revolute-equivalent rad) goes through the same ``k`` instead of the paper's
 0.043 m per 13.9 deg, and the design speed ``U`` is the scheduled model's own.
+A schedule's turn drag (its offset-dependent ``c_t``) acts with the law's offset
+as a signal (:class:`~snakeocp.guidance.LineOfSight`'s ``turn_drag``).
 """
 
 from __future__ import annotations
@@ -91,7 +93,7 @@ def path_following_setup(model: str, *, pattern: str = "eel", alpha_deg: float |
                          integral_gain: float | None = None, current=None,
                          params=None, controller: JointPD | None = None,
                          speed: float | None = None, n_links: int = 10,
-                         schedule=None) -> PathFollowingSetup:
+                         schedule=None, turn_drag: bool = True) -> PathFollowingSetup:
     """Build a scenario of issue 13.
 
     Args:
@@ -113,6 +115,8 @@ def path_following_setup(model: str, *, pattern: str = "eel", alpha_deg: float |
             control-oriented model only, not with ``params``): its coefficients and
             amplitude map at the gait; envelope and gain mismatches are warned
             (:class:`~snakeocp.calibration.schedule.EnvelopeWarning`).
+        turn_drag: apply the schedule's turn drag (its offset-dependent c_t) with
+            the law's offset; False: the straight-swimming coefficients throughout.
     """
     name = canonical_model_name(model) or model
     amp = math.radians(_GAITS[pattern] if alpha_deg is None else alpha_deg)
@@ -143,7 +147,9 @@ def path_following_setup(model: str, *, pattern: str = "eel", alpha_deg: float |
     law = design_line_of_sight(m, gait, controller, params, guidance=guidance,
                                lookahead=lookahead, integral_gain=integral_gain, speed=U,
                                offset_map=None if scheduled is None
-                               else scheduled.amplitude_map)
+                               else scheduled.amplitude_map,
+                               turn_drag=0.0 if scheduled is None or not turn_drag
+                               else scheduled.turn_drag)
     return PathFollowingSetup(m, gait, law, params, controller, U, scheduled)
 
 

@@ -182,6 +182,12 @@ class LineOfSight:
         offset_map: the model's joint offset per revolute-equivalent radian of
             ``phi_0`` (e.g. a gait schedule's amplitude map [m/rad]); None: the
             joint layout's own equivalence (the paper's 0.043 m per 13.9 deg).
+        turn_drag: a gait schedule's turn drag kappa (>= 0; 0: none): the robot's
+            tangential drag becomes ``c_t (1 + kappa (phi_0/alpha)^2)`` and ``c_n``
+            grows by the same amount, with ``phi_0`` the law's offset
+            (docs/calibration.md; a model with ``c_t`` and ``c_n`` coefficients).
+        amplitude: alpha of that ratio, the gait's amplitude in the model's joint
+            unit (needed when ``turn_drag > 0``).
     """
 
     lookahead: float
@@ -190,6 +196,8 @@ class LineOfSight:
     integral: bool | None = None
     design_speed: float | None = None
     offset_map: float | None = None
+    turn_drag: float = 0.0
+    amplitude: float | None = None
 
     def __post_init__(self):
         d = self.lookahead
@@ -207,6 +215,11 @@ class LineOfSight:
             if not (math.isfinite(k) and k > 0):
                 raise ValueError(f"offset_map must be > 0, got {k!r}")
             object.__setattr__(self, "offset_map", float(k))
+        kappa, amp = self.turn_drag, self.amplitude
+        if not (math.isfinite(kappa) and kappa >= 0):
+            raise ValueError(f"turn_drag (kappa) must be >= 0, got {kappa!r}")
+        if kappa > 0 and not (amp is not None and math.isfinite(amp) and amp != 0):
+            raise ValueError(f"a turn drag needs the gait's amplitude (nonzero), got {amp!r}")
 
     @property
     def name(self) -> str:
@@ -216,14 +229,18 @@ class LineOfSight:
     def state_names(self) -> tuple[str, ...]:
         return ("y_int",) if self.integral else ()
 
-    param_names = ("x_k", "y_k", "gamma_k", "lookahead", "integral_gain", "k_theta",
-                   "k_omega", "offset_limit")
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        names = ("x_k", "y_k", "gamma_k", "lookahead", "integral_gain", "k_theta",
+                 "k_omega", "offset_limit")
+        return names + (("turn_drag", "amplitude") if self.turn_drag > 0 else ())
 
     @property
     def structure(self):
-        if self.offset_map is None:
-            return ("line_of_sight", self.integral)
-        return ("line_of_sight", self.integral, "offset_map", repr(self.offset_map))
+        out = ("line_of_sight", self.integral)
+        if self.offset_map is not None:
+            out += ("offset_map", repr(self.offset_map))
+        return out + (("turn_drag",) if self.turn_drag > 0 else ())
 
     def parameter_vector(self, segment) -> np.ndarray:
         """``w``: the segment ``[x_k, y_k, gamma_k]`` and the gains.
@@ -233,9 +250,10 @@ class LineOfSight:
                 :meth:`snakeocp.guidance.Path.segment_parameters`.
         """
         h = self.heading
+        extra = [self.turn_drag, self.amplitude] if self.turn_drag > 0 else []
         return np.concatenate([np.asarray(segment, dtype=float).ravel(),
                                [self.lookahead, self.integral_gain, h.k_theta, h.k_omega,
-                                h.offset_limit]])
+                                h.offset_limit], extra])
 
     def expressions(self, model, t, x, xi, w, p) -> dict:
         """(P1), (G1), (G2), (H4), (H5) at ``(t, x, xi)``; see
@@ -249,7 +267,7 @@ class LineOfSight:
             w: the parameter vector of :meth:`parameter_vector`.
             p: the coefficients.
         """
-        xk, yk, gamma, delta, sigma, k_th, k_om, lim = ca.vertsplit(w)
+        xk, yk, gamma, delta, sigma, k_th, k_om, lim = ca.vertsplit(w[:8])
         pos = model.output("cm_position", x, p=p)
         e = -(pos[0] - xk) * ca.sin(gamma) + (pos[1] - yk) * ca.cos(gamma)        # (P1)
         shifted = e + sigma * xi[0] if self.integral else e
@@ -262,8 +280,25 @@ class LineOfSight:
         phi0 = lim * ca.tanh(raw / lim)                                            # (H5)
         offset = (REVOLUTE.equivalent_amplitude(phi0, model.joint) if self.offset_map is None
                   else self.offset_map * phi0)
-        return {"joint_offset": offset,
-                "state_derivative": xidot,
-                "signals": {"cross_track_error": e, "heading_reference": theta_ref,
-                            "heading_error": e_theta,
-                            "joint_offset_equivalent_rad": phi0}}
+        out = {"joint_offset": offset,
+               "state_derivative": xidot,
+               "signals": {"cross_track_error": e, "heading_reference": theta_ref,
+                           "heading_error": e_theta,
+                           "joint_offset_equivalent_rad": phi0}}
+        if self.turn_drag > 0:
+            out["coefficients"] = _with_turn_drag(model, p, offset, w[8], w[9])
+        return out
+
+
+def _with_turn_drag(model, p, offset, kappa, amplitude):
+    """``p`` with ``c_t -> c_t (1 + kappa (offset/amplitude)^2)`` and ``c_n`` raised by
+    the same increment (the schedule's turn drag, calibration.scheduled_run)."""
+    from ..calibration.scheduled_run import turn_drag_expression
+
+    names = model.param_names
+    if "c_t" not in names or "c_n" not in names:
+        raise ValueError(f"a turn drag acts on c_t and c_n; the {model.name} model has no "
+                         "such coefficients")
+    i_t, i_n = names.index("c_t"), names.index("c_n")
+    extra = turn_drag_expression(p[i_t], kappa, offset, amplitude) - p[i_t]
+    return ca.vertcat(*[p[i] + extra if i in (i_t, i_n) else p[i] for i in range(p.shape[0])])
