@@ -92,6 +92,9 @@ def test_shooting_on_the_reduced_monodromy_finds_the_idas_orbit(model, idas_orbi
     assert np.max(np.abs(o.reduced_state - idas_orbit.reduced_state)) < 1e-9
     assert np.max(np.abs(_moduli(o) - _moduli(idas_orbit))) < 1e-9
     assert [f["mode"] for f in o.floquet] == [f["mode"] for f in idas_orbit.floquet]
+    J_idas = idas_orbit.monodromy           # the reduced loop's, not IDAS's own:
+    assert not np.array_equal(o.monodromy, J_idas)
+    assert np.all(np.abs(o.monodromy - J_idas) <= 1e-9 + 1e-7 * np.abs(J_idas))
 
 
 def test_too_coarse_a_mesh_falls_back_to_idas(model, idas_orbit, monkeypatch):
