@@ -116,6 +116,8 @@ def test_nan_stops_the_run_in_words_and_keeps_the_samples_before(cache):
     F = native.ode_integrator("osc", _oscillator(), grid, 1e-10, 1e-10, 3)
     xs, error, _ = F.run([1.0, 0.0], [60.0, 0.0])
     assert "TOO_MUCH_WORK" in str(error) and len(xs) < grid.size
+    with pytest.raises(ValueError, match="x0 must have 2 entries and p 2, got 3 and 2"):
+        F.run([1.0, 0.0, 0.0], [60.0, 0.0])
 
 
 def test_calls_resumed_after_the_evaluation_budget_give_the_same_numbers(cache,

@@ -241,13 +241,13 @@ _BY_FUNCTION: dict[int, tuple] = {}
 def _library(name: str, f: ca.Function) -> ctypes.CDLL:
     """The compiled library of ``f`` with the integrator, from the cache (built when
     missing), loaded once per process."""
+    why = _unavailable()            # asked first: compilation may be switched off since
+    if why:
+        raise NativeSolverUnavailable(why)
     hit = _BY_FUNCTION.get(id(f))
     if hit is not None and hit[0] is f:
         return hit[1]
     t0 = time.perf_counter()
-    why = _unavailable()
-    if why:
-        raise NativeSolverUnavailable(why)
     identity = f"dop853\n{BETA}\n{_DRIVER}\n{_stages_source()}\n{f.serialize()}"
     n_reports = len(REPORTS)
     path, action = cached_library(f"{name}_dop853", identity, lambda: _source(f),
@@ -294,14 +294,15 @@ class NativeIntegrator:
     Args:
         lib: the loaded library (from :func:`ode_integrator`).
         n_x: number of states.
+        n_p: number of parameters.
         grid: output times, increasing, in (0, t_end]; the last is the end.
         rtol, atol: relative and absolute tolerances of the error test.
         max_steps: most steps between two output times.
     """
 
-    def __init__(self, lib: ctypes.CDLL, n_x: int, grid, rtol: float, atol: float,
+    def __init__(self, lib: ctypes.CDLL, n_x: int, n_p: int, grid, rtol: float, atol: float,
                  max_steps: int):
-        self.lib, self.n_x = lib, int(n_x)
+        self.lib, self.n_x, self.n_p = lib, int(n_x), int(n_p)
         self.grid = np.ascontiguousarray(grid, dtype=float)
         self.rtol, self.atol, self.max_steps = float(rtol), float(atol), int(max_steps)
 
@@ -325,6 +326,9 @@ class NativeIntegrator:
         n_out = self.grid.size
         x = np.array(x0, dtype=float).ravel()
         par = np.ascontiguousarray(p, dtype=float).ravel()
+        if x.size != self.n_x or par.size != self.n_p:   # the C reads exactly these
+            raise ValueError(f"x0 must have {self.n_x} entries and p {self.n_p}, got "
+                             f"{x.size} and {par.size}")
         xs = np.full((n_out, self.n_x), np.nan)
         t, h = ctypes.c_double(0.0), ctypes.c_double(0.0)
         counters = (ctypes.c_longlong * 5)()
@@ -375,4 +379,5 @@ def ode_integrator(name: str, f: ca.Function, grid, rtol: float, atol: float,
     """
     if f.n_in() != 3 or f.n_out() != 1 or f.nnz_out(0) != f.nnz_in(1) or f.nnz_in(0) != 1:
         raise ValueError(f"f must be a Function of (t, x, p) returning xdot, got {f}")
-    return NativeIntegrator(_library(name, f), f.nnz_in(1), grid, rtol, atol, max_steps)
+    return NativeIntegrator(_library(name, f), f.nnz_in(1), f.nnz_in(2), grid, rtol, atol,
+                            max_steps)
