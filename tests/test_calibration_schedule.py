@@ -93,17 +93,12 @@ def test_recovery_of_a_known_schedule():
 
 @pytest.mark.slow
 def test_recovery_of_a_known_schedule_with_turn_drag():
-    """The same with a turn drag in the known schedule: predictions to 1 % and the
-    map and power factor to 1 %; kappa acts only in the one 8 s turn at phi_0 =
-    0.2 alpha (c_t +12 %), so it and the turning time constant it trades against
-    are pinned less well (measured 5 % and 2.4 %)."""
-    fitted = _check_recovery(_known_schedule(turn_drag=True),
-                             ("amplitude_map", "turning_gain", "power_factor"))
-    for pat in PATTERNS:
-        point = GaitPoint.from_degrees(pat, 18, 120, 40)
-        got, want = fitted.values(point), _known_schedule(True).values(point)
-        assert got["turn_drag"] == pytest.approx(want["turn_drag"], rel=0.1)
-        assert got["lambda_1_ratio"] == pytest.approx(want["lambda_1_ratio"], rel=0.05)
+    """The same with a turn drag kappa in the known schedule (c_t +12 % in the one
+    8 s turn at phi_0 = 0.2 alpha): kappa is recovered as well (measured 4e-4
+    relative, the others 2e-3 or better, predictions 1e-3 %)."""
+    _check_recovery(_known_schedule(turn_drag=True),
+                    ("amplitude_map", "lambda_1_ratio", "turning_gain", "power_factor",
+                     "turn_drag"))
 
 
 def _check_recovery(known, recovered):

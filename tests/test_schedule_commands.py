@@ -304,8 +304,8 @@ def test_lateral_design_on_the_schedule_is_confirmed_on_the_complex_model(
     0.195 W (complex-model watts), alpha within the envelope, re-simulated on the
     complex model swims within 3 % of the predicted speed and of the complex
     model's own optimum under the same limits. Measured with the default schedule:
-    0.19225 m/s predicted, 0.19489 m/s on the complex model (+1.37 %), complex
-    optimum 0.19658 m/s (-0.86 %)."""
+    0.19853 m/s predicted, 0.19693 m/s on the complex model (-0.81 %), complex
+    optimum 0.19658 m/s (+0.18 %)."""
     out = _designed_on_the_schedule(default_schedule_file, "lateral", capsys)
     c = out["confirmation"]
     assert out["limits"]["power_budget"] == pytest.approx(0.195, abs=5e-4)
@@ -314,15 +314,15 @@ def test_lateral_design_on_the_schedule_is_confirmed_on_the_complex_model(
     assert abs(c["speed_error_vs_prediction_pct"]) < 3.0
     assert abs(c["speed_error_vs_complex_optimum_pct"]) < 3.0
     assert c["complex_power"] <= 1.05 * out["limits"]["power_budget"]
-    assert abs(c["power_error_vs_prediction_pct"]) < 5.0        # measured -1.52 %
+    assert abs(c["power_error_vs_prediction_pct"]) < 5.0        # measured +0.50 %
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the default schedule under-predicts the complex "
-                   "model's speed at the eel optimum (40 / 144 deg/s / 54 deg, on the "
-                   "envelope's alpha edge): CO 0.16237 m/s against 0.17637 m/s on the "
-                   "complex model (+8.62 %); the complex optimum's 0.17784 m/s is within "
-                   "0.83 % (met)")
+                   "model's straight speed at the eel optimum (40 / 140 deg/s / 52 deg, on "
+                   "the envelope's alpha edge): CO 0.16920 m/s against 0.17807 m/s on the "
+                   "complex model (+5.24 %; +8.62 % before the turn drag); the complex "
+                   "optimum's 0.17784 m/s is within 0.13 % (met)")
 def test_eel_design_on_the_schedule_is_confirmed_on_the_complex_model(
         default_schedule_file, capsys):
     """As the lateral test, for eel-like motion (alpha up to 40 deg)."""

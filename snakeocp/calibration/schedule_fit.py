@@ -355,7 +355,7 @@ def axis_sweep(schedule: Schedule, pattern: str, axis: str, n: int = 7, *,
         spec = RunSpec(point, duration, (tuple(turn),), f"{pattern}-{axis}-{x:g}")
         ref = reference_run(spec, n_links, cx)
         sc = schedule.coefficients(point, warn=False)
-        run = run_gait(co, spec, sc.params, sc.amplitude_map)
+        run = run_gait(co, spec, sc.params, sc.amplitude_map, sc.turn_drag)
         a, b, _ = spec.offsets()[0]
 
         def rate(r):
