@@ -257,6 +257,7 @@ def _new_integrator(model: Model, kind: str, solver: str, grid: tuple[float, ...
         if differentiable:
             raise ValueError("solver 'dop853' (compiled C) has no derivatives; use 'idas' "
                              "or 'cvodes' for a differentiable integrator")
+        name = f"{model.name.replace('-', '_')}_{kind}"     # the library adds _dop853
         f = model.cached(("segment_ode", kind), lambda: _segment_ode(dae, name))
         return compiled.ode_integrator(name, f, grid, rtol, atol, max_steps)
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, **solver_opts}
