@@ -226,3 +226,34 @@ def test_trajectory_functions_are_keyed_by_the_stored_graph(tmp_path, monkeypatc
     assert graph_identity(vm_model, what) is None
     assert graph_identity(model, what) not in (graph_identity(other, what),
                                                graph_identity(model, "closed_loop torque u"))
+
+
+def test_help_is_laid_out_as_argparse_does_without_importing_shutil(monkeypatch):
+    """The parsers' formatter finds the terminal width as shutil does (COLUMNS here),
+    so every help text is argparse's own, and no command's parser imports shutil
+    (2 ms a run) to find it."""
+    import argparse
+    import json
+    import subprocess
+    import sys
+
+    from snakeocp.cli import COMMANDS, build_parser
+
+    monkeypatch.setenv("COLUMNS", "61")
+    parser = build_parser()
+    for name, sub in parser._snakeocp_sub.choices.items():
+        ours = sub.format_help()
+        sub.formatter_class = argparse.HelpFormatter
+        assert ours == sub.format_help(), name
+    code = ("import contextlib, io, json, sys\n"
+            "from snakeocp.cli import main\n"
+            "for name in json.loads(sys.argv[1]):\n"
+            "    with contextlib.redirect_stdout(io.StringIO()):\n"
+            "        try:\n"
+            "            main([name, '--help'])\n"
+            "        except SystemExit:\n"
+            "            pass\n"
+            "print('shutil' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code, json.dumps(COMMANDS)],
+                         capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from ._config import ConfigError, add_config_option, parse_command, write_settings
@@ -39,6 +40,38 @@ COMMANDS = ["simulate", "reproduce", "animate", "sweep", "stability", "follow-pa
             "optimise-gait", "calibrate", "mpc", "cache"]
 
 
+def _terminal_columns() -> int:
+    """The terminal's width as ``shutil.get_terminal_size`` finds it (``COLUMNS``, else
+    the terminal of stdout, else 80), without importing ``shutil`` (2 ms a run)."""
+    try:
+        columns = int(os.environ["COLUMNS"])
+    except (KeyError, ValueError):
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns
+        except (AttributeError, ValueError, OSError):
+            columns = 0
+    return columns if columns > 0 else 80
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """argparse's formatter at the same width (argparse makes one for every option it
+    adds, to check the option's metavar, and imports ``shutil`` for the width)."""
+
+    def __init__(self, prog, indent_increment=2, max_help_position=24, width=None):
+        super().__init__(prog, indent_increment, max_help_position,
+                         _terminal_columns() - 2 if width is None else width)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose formatter is :class:`_HelpFormatter` unless given."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The ``snakeocp`` parser; with ``only`` (a command name) just that command is
     registered, so a run imports the modules of its own command and no other.
@@ -47,12 +80,13 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         only: the one command to register (None, or a name not in
             :data:`COMMANDS`: all of them).
     """
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="snakeocp",
         description="Modelling, analysis and optimal control of underwater snake robots.")
     parser.add_argument("--version", action="version",
                         version=f"snakeocp {__version__} (CasADi {_casadi_version()})")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                parser_class=_Parser)
     for name in [only] if only in COMMANDS else COMMANDS:
         importlib.import_module(f"snakeocp.cli.{name.replace('-', '_')}").register(sub)
     for name, sub_parser in sub.choices.items():     # every command reads scenario files

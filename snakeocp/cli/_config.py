@@ -291,7 +291,7 @@ def parse_command(parser: argparse.ArgumentParser, command: str, argv: list[str]
     settings ``settings`` (TOML-ready) and the ``config`` path, or None.
     """
     add_config_option(parser)
-    pre = argparse.ArgumentParser(add_help=False)
+    pre = argparse.ArgumentParser(add_help=False, formatter_class=parser.formatter_class)
     pre.add_argument("--config")
     known, _ = pre.parse_known_args(argv)
     actions = _settable_actions(parser)

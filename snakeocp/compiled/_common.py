@@ -80,11 +80,26 @@ def compiler() -> str | None:
     name = os.environ.get("SNAKEOCP_CC")
     where = (name, os.environ.get("PATH"))
     if where not in _COMPILERS:
-        import shutil
-
-        _COMPILERS[where] = (shutil.which(name) if name else
-                             shutil.which("gcc") or shutil.which("cc"))
+        _COMPILERS[where] = _which(name) if name else _which("gcc") or _which("cc")
     return _COMPILERS[where]
+
+
+def _which(name: str) -> str | None:
+    """``shutil.which(name)`` without importing ``shutil`` on POSIX (2 ms a run)."""
+    if os.name != "posix":
+        import shutil
+        return shutil.which(name)
+
+    def runnable(path: str) -> bool:
+        return os.path.isfile(path) and os.access(path, os.X_OK)
+
+    if os.sep in name:
+        return name if runnable(name) else None
+    for folder in os.environ.get("PATH", os.defpath).split(os.pathsep):
+        path = os.path.join(folder, name)
+        if runnable(path):
+            return path
+    return None
 
 
 def eager() -> bool:
