@@ -428,3 +428,17 @@ def test_an_entry_damaged_after_it_was_loaded_is_checked_again(cache):
     compiled.compile_function(f)
     assert [r.action for r in compiled.REPORTS] == ["compiled", "loaded", "compiled"]
     assert json.loads(lib.with_suffix(".json").read_text())["sha256"] == _common.sha256_file(lib)
+
+
+@pytest.mark.parametrize("path", [None, "", "/nonexistent", "/usr/bin:/bin"])
+def test_compiler_lookup_agrees_with_shutil_which(monkeypatch, path):
+    """compiled._common._which (no shutil import at start-up) finds what shutil.which
+    finds, for an unset, empty, useless and ordinary PATH."""
+    import shutil
+
+    if path is None:
+        monkeypatch.delenv("PATH", raising=False)
+    else:
+        monkeypatch.setenv("PATH", path)
+    for name in ("gcc", "cc", "sh", "/bin/sh", "no-such-compiler-xyz", "bin/sh"):
+        assert _common._which(name) == shutil.which(name), name

@@ -95,7 +95,13 @@ def _which(name: str) -> str | None:
 
     if os.sep in name:
         return name if runnable(name) else None
-    for folder in os.environ.get("PATH", os.defpath).split(os.pathsep):
+    path = os.environ.get("PATH")
+    if path is None:
+        try:
+            path = os.confstr("CS_PATH")
+        except (AttributeError, ValueError):
+            path = os.defpath
+    for folder in path.split(os.pathsep) if path else ():
         path = os.path.join(folder, name)
         if runnable(path):
             return path
