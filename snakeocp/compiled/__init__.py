@@ -7,13 +7,16 @@ Four kinds of entries, all keyed by what built them and checked before use:
   whatever the grid or tolerances); it gives the virtual machine's results bit
   for bit;
 * :func:`compile_function`: one Function (and its Jacobian) as a shared library
-  (``NAME-KEY.so``), used for outputs evaluated along a trajectory;
+  (``NAME-KEY.so``), used for outputs evaluated along a trajectory; given
+  ``known_as``, the digest of the Function's serialisation (its key) is kept in
+  ``NAME-K.serial``, so a later process does not serialise it again;
 * :func:`ode_integrator`: an explicit ODE's C and an adaptive Runge-Kutta
   integrator (DOP853) in C that calls it, one library (``NAME_dop853-KEY.so``)
   loaded with ``ctypes``; no CasADi runtime in the integration, and no fallback
   (:mod:`snakeocp.compiled.native`);
 * :func:`load_or_build`: symbolic graphs (a model's Functions) serialised
-  (``NAME-KEY.graph``), so a process does not rebuild them.
+  (``NAME-KEY.graph``: one line of JSON, then the serialisations, of which a
+  reader decodes only those it uses), so a process does not rebuild them.
 
 :func:`compile_function` turns a CasADi Function (and, by default, its
 Jacobian, which IDAS and the NLP solvers ask for) into C, compiles it once into
@@ -23,7 +26,8 @@ compiler again.
 
 Cache key: a SHA-256 hash of the serialised Function (which holds the whole
 expression graph, its names and sparsity), the CasADi version, the compiler
-(its path and ``--version`` line), the flags and the CPU architecture. An entry
+(its path, the file it resolves to, its size and time), the flags and the CPU
+architecture. An entry
 is two files, ``NAME-KEY.so`` and ``NAME-KEY.json``; the JSON, written last,
 records the library's own SHA-256, so a damaged or half-written library is
 never loaded: it is rebuilt. Builders of the same entry (sweep workers, Dask
