@@ -127,14 +127,15 @@ def test_the_step_takes_up_the_budget_slack_to_first_order(predictor):
 
 
 def test_gradient_interval_sets_how_often_the_plant_gradient_is_fitted(predictor):
-    """``gradient_interval = inf``: the plant's gradients fitted once, at the start
-    (the same in every update's log); 0: at every update (each differs)."""
+    """The oracle's ``gradient_interval = inf``: the plant's gradients fitted once, at
+    the start (the same in every update's log); 0: at every update (each differs)."""
     from snakeocp.mpc import run_gait_mpc
 
     plant = make_model("control-oriented", current=True)
     logs = {}
     for interval in (math.inf, 0.0):
-        res = run_gait_mpc(plant, predictor, GaitMpcSettings(gradient_interval=interval),
+        settings = GaitMpcSettings(plant_gradients="oracle", gradient_interval=interval)
+        res = run_gait_mpc(plant, predictor, settings,
                            t_final=9.0, gait=BEST_SINUSOIDAL_GAIT, raise_on_failure=False)
         assert res.success and res.failures == 0
         logs[interval] = np.array(res.info["plant_velocity_gradient"])
@@ -165,7 +166,9 @@ def test_gait_settings_are_checked():
 
 def test_command_gait_decision_json(tmp_path, capsys):
     """The JSON and the settings file: the rate, solver and tolerance this variant
-    decided are recorded (a rerun with --config repeats the run)."""
+    decided and the source of the plant's gradients are recorded (a rerun with
+    --config repeats the run); 12 s of the measured default are holds and a probe,
+    no solve yet."""
     import json
     import tomllib
 
@@ -173,15 +176,18 @@ def test_command_gait_decision_json(tmp_path, capsys):
 
     out = tmp_path / "speed.csv"
     rc = main(["mpc", "--plant", "control-oriented", "--objective", "speed", "--decision",
-               "gait", "--t-final", "6", "--out", str(out), "--json"])
+               "gait", "--t-final", "12", "--out", str(out), "--json"])
     assert rc == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["decision"] == "gait" and data["steps"] == 2 and data["failures"] == 0
+    assert data["decision"] == "gait" and data["steps"] == 0 and data["failures"] == 0
+    assert data["median_solve_time"] is None and data["holds"] == 3
     assert data["settings"]["modifiers"] == "first-order"
-    assert len(data["final_gait"]) == 4
+    assert data["settings"]["plant_gradients"] == "measured"
+    assert len(data["probes"]) == 1 and data["final_gait"] == data["probes"][0][1:]
     recorded = tomllib.loads((tmp_path / "speed.csv.settings.toml").read_text())
     assert recorded["rate"] == pytest.approx(1 / 3) and recorded["nlp-solver"] == "ipopt"
     assert recorded["tol"] == 1e-8 and recorded["decision"] == "gait"
+    assert recorded["plant-gradients"] == "measured"
 
 
 @pytest.mark.parametrize("argv, word", [(["--objective", "path"], "--objective speed"),
@@ -202,13 +208,29 @@ def test_economic_mpc_beats_the_best_sinusoidal_gait_under_the_budget():
     (0.195 W of plant power): over the last 60 s of 180 s the mean forward velocity
     is at least the best sinusoidal gait's from optimise-gait on the complex model
     under the same budget and amplitude limit, and the plant's mean power over the
-    same window keeps the budget."""
+    same window keeps the budget. The plant's feedback is its measurements only
+    (the default ``plant_gradients = "measured"``: no plant simulation inside the
+    controller; measured 0.19728 m/s at 0.19476 W compiled)."""
     from snakeocp.mpc import speed_scenario
 
     res = speed_scenario(t_final=180.0, decision="gait")
     s = res.summary()
-    assert s["failures"] == 0
+    assert res.settings.plant_gradients == "measured"
+    assert s["failures"] == 0 and res.info["holds"] > 0 and len(res.info["probes"]) == 3
     # snakeocp optimise-gait --model complex --pattern lateral --objective speed
     # --power-budget 0.195 --max-amplitude-deg 56.4: 0.1966 m/s at 0.195 W
     assert s["mean_power_last_60s"] <= 0.195
     assert s["mean_forward_velocity_last_60s"] >= 0.1966
+
+
+@pytest.mark.slow
+def test_economic_mpc_without_the_plants_gradients_breaks_the_budget():
+    """Negative control of the line above: the same measured loop with the
+    predictor's gradients in place of the fitted ones (zeroth-order modifiers)
+    spends more than the budget over the last 60 s (measured 0.2208 W, 14 of 21
+    solves failed)."""
+    from snakeocp.mpc import speed_scenario
+
+    res = speed_scenario(GaitMpcSettings(modifiers="zeroth-order"), t_final=180.0,
+                         decision="gait")
+    assert res.summary()["mean_power_last_60s"] > 0.2

@@ -45,8 +45,14 @@ def register(sub) -> None:
                         "'gait': the gait parameters (alpha, omega, beta, offset) of "
                         "lateral undulation, re-planned every 1/--rate s (default one "
                         "update per 3 s) from the best sinusoidal gait, with the plant's "
-                        "measured velocity and power and its gradients as modifiers "
+                        "measured velocity and power and their gradients as modifiers "
                         "(speed objective, IPOPT; docs/mpc.md; default acceleration)")
+    p.add_argument("--plant-gradients", choices=["measured", "oracle"], default="measured",
+                   help="--decision gait: the plant's gradients from its own measured "
+                        "history ('measured', default: a least-squares fit with probing "
+                        "and a small excitation) or from plant-model runs at every update "
+                        "('oracle': a perfect copy of the plant inside the controller, "
+                        "for comparison)")
     p.add_argument("--path", default="line", metavar="line|FILE.toml",
                    help="path objective: 'line' (the x axis, default) or a TOML file with "
                         "'waypoints = [[x, y], ...]' (and 'acceptance_radius'), followed "
@@ -197,7 +203,7 @@ def _run_gait(args) -> int:
     budget = SPEED_POWER_BUDGET if args.power_budget is None else args.power_budget
     record_resolved(args, horizon=horizon, power_budget=budget)
     settings = GaitMpcSettings(interval=interval, horizon=horizon, power_budget=budget,
-                               tol=args.tol)
+                               tol=args.tol, plant_gradients=args.plant_gradients)
     current = tuple(float(c) for c in args.current)
     pred, schedule = _predictor(args, current, BEST_SINUSOIDAL_GAIT)
     plant = make_model(args.plant, _with_current(paper_params(args.plant, args.links), current),
@@ -217,7 +223,8 @@ def _run_gait(args) -> int:
                horizon=horizon, rate=1.0 / interval, current=list(current),
                start_position=list(args.start_position),
                start_heading_deg=args.start_heading_deg, settings=settings.to_dict(),
-               final_gait=res.info["gait_parameters"][-1], wall_time=time.perf_counter() - t0)
+               final_gait=res.info["final_gait"], holds=res.info["holds"],
+               probes=res.info["probes"], wall_time=time.perf_counter() - t0)
     if schedule is not None:
         out["schedule"] = schedule
     write_run_result(res, out, args.out)

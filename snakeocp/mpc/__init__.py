@@ -9,7 +9,8 @@
 * :mod:`~snakeocp.mpc.loop`: the receding-horizon loop (:func:`run_mpc`);
 * :mod:`~snakeocp.mpc.gait_prediction`, :mod:`~snakeocp.mpc.gait_loop`: the
   economic variant over the gait parameters with the plant's modifiers
-  (:func:`run_gait_mpc`).
+  (:func:`run_gait_mpc`); :mod:`~snakeocp.mpc.gait_gradients`: the plant's
+  gradients fitted on its measured history (:class:`GaitHistory`).
 
 See docs/mpc.md.
 """
@@ -17,6 +18,7 @@ See docs/mpc.md.
 from .compare import (BEST_SINUSOIDAL_GAIT, ilos_scenario, mpc_models, path_scenario,
                       speed_scenario)
 from .estimate import command_map, state_map
+from .gait_gradients import GaitHistory
 from .gait_loop import gait_of, plant_gait_gradient, plant_gait_response, run_gait_mpc
 from .gait_prediction import GaitMpcSettings, gait_nlp, gait_parameter_layout, gait_prediction
 from .loop import RAM2016_GAIT, MpcError, MpcResult, initial_plan, plant_step_integrator, run_mpc
@@ -35,4 +37,4 @@ __all__ = ["MpcSettings", "MpcLimits", "MpcWeights", "OBJECTIVES", "NLP_SOLVERS"
            "mpc_models", "path_scenario", "ilos_scenario", "speed_scenario",
            "BEST_SINUSOIDAL_GAIT",
            "GaitMpcSettings", "gait_prediction", "gait_nlp", "gait_parameter_layout",
-           "run_gait_mpc", "plant_gait_response", "plant_gait_gradient", "gait_of"]
+           "run_gait_mpc", "plant_gait_response", "plant_gait_gradient", "gait_of", "GaitHistory"]

@@ -4,10 +4,17 @@ Every ``interval`` seconds the controller
 
 1. measures the plant's mean forward velocity and mean power over the last gait
    period (the plant's own watts: ``sum_i u_i phi_dot_i``);
-2. takes the plant's gradients of both with respect to ``theta`` at the gait in
-   force (``"first-order"`` modifiers): central differences of plant runs of the
-   neighbouring gaits from the plant's present state (:func:`plant_gait_gradient`;
-   the plant's model, as the power map is fitted on it);
+2. estimates the plant's gradients of both with respect to ``theta`` at the gait
+   in force (``"first-order"`` modifiers). By default (``plant_gradients =
+   "measured"``) from the plant's measured history only
+   (:class:`~snakeocp.mpc.gait_gradients.GaitHistory`): an update takes place only
+   when the last period's measurement is settled (the gait in force held a period
+   before it, two from rest), the start gait is probed along each entry of
+   ``theta`` until the history determines the fit, and a small bounded
+   excitation keeps it informative. ``"oracle"`` instead runs the plant's model
+   from the plant's present state for central differences
+   (:func:`plant_gait_gradient`), a perfect copy of the plant that a robot does
+   not have, kept for comparison;
 3. maps the plant's state to the prediction's coordinates
    (:func:`snakeocp.mpc.estimate.state_map`), solves the modified NLP of
    :mod:`snakeocp.mpc.gait_prediction` with IPOPT from the gait in force, and
@@ -32,10 +39,16 @@ from ..models.layout import REVOLUTE
 from ..status import RAISE_ON_FAILURE, Status, check_result
 from ..trajectory import Trajectory
 from .estimate import state_map
+from .gait_gradients import GaitHistory
 from .gait_prediction import GaitMpcSettings, gait_nlp, gait_parameter_layout, gait_prediction
 from .loop import MpcError
 from .power import power_map
 from .result import MpcResult
+
+#: periods a changed gait is held before the period that measures it: the plant's
+#: period means settle within about one (after +1 deg of beta: 38 % of the steady
+#: change in speed over the first period, 98.5 % over the second)
+SETTLE = 0.9
 
 __all__ = ["run_gait_mpc", "plant_gait_response", "plant_gait_gradient", "gait_of"]
 
@@ -179,19 +192,35 @@ class _GaitLoop:
                                     "P_m", "g_v", "g_P")}
         self.phase, self.t = 0.0, 0.0
         self.fallback_power = None       # the power map's plant values before a measurement
-        self.gradient = None             # (t, g_v, g_P) of the last gradient fit
+        self.gradient = None             # (t, g_v, g_P) of the oracle's last gradient fit
+        self.measured = settings.plant_gradients == "measured" and settings.modifiers != "none"
+        self.history = GaitHistory(settings.history, settings.scale)
+        self.since, self.taken = 0.0, False     # when the gait in force was set; measured?
+        self.holds, self.probes = 0, []
+
+    def _period_means(self):
+        """The plant's mean velocity and power over the last period of the gait in force."""
+        T = 2 * math.pi / self.theta[1]
+        t = np.concatenate([p.t for p in self.pieces])
+        v = np.concatenate([p.forward_velocity for p in self.pieces])
+        P = np.concatenate([p.power for p in self.pieces])
+        m = t >= self.t - T - 1e-9
+        return (float(np.trapezoid(v[m], t[m]) / (t[m][-1] - t[m][0])),
+                float(np.trapezoid(P[m], t[m]) / (t[m][-1] - t[m][0])))
+
+    def _settled(self) -> bool:
+        """Whether the last period's measurement is a settled, new one (the gait in
+        force held ``SETTLE`` periods before it; from rest, two)."""
+        T = 2 * math.pi / self.theta[1]
+        return (not self.taken and self.t - self.since >= (1 + SETTLE) * T - 1e-9
+                and self.t >= 3 * T - 1e-9)
 
     def _measure(self, x):
-        """The plant's period means over the last gait period, and its gradients."""
+        """The plant's period means over the last gait period, and the oracle's gradients."""
         s, th = self.settings, self.theta
         T = 2 * math.pi / th[1]
         if self.t >= 2 * T - 1e-9:         # a period after the start's transient
-            t = np.concatenate([p.t for p in self.pieces])
-            v = np.concatenate([p.forward_velocity for p in self.pieces])
-            P = np.concatenate([p.power for p in self.pieces])
-            m = t >= self.t - T - 1e-9
-            v_m = float(np.trapezoid(v[m], t[m]) / (t[m][-1] - t[m][0]))
-            P_m = float(np.trapezoid(P[m], t[m]) / (t[m][-1] - t[m][0]))
+            v_m, P_m = self._period_means()
         else:                     # the start's transient: the plant's steady response
             v_m, P_m = plant_gait_response(self.plant, th, x, self.phase, self.pp, s)
         if s.modifiers != "first-order":
@@ -201,7 +230,9 @@ class _GaitLoop:
                                                           self.pp, s))
         return v_m, P_m, self.gradient[1], self.gradient[2]
 
-    def _modifiers(self, x, v_m, P_m, g_v, g_P) -> None:
+    def _modifiers(self, x, v_m, P_m, g_v, g_P):
+        """Fill the NLP's parameters; ``g_v = "fit"``: the gradients from the history
+        (ridge towards the predictor's scaled ones). Returns the gradients used."""
         lay, P, s = self.lay, self.P, self.settings
         z = np.array(self.estimate(x)).ravel()
         P[lay["s0"]] = z[self.i_body]
@@ -220,10 +251,14 @@ class _GaitLoop:
             r_v, r_P = v_m / vh, P_m / ph
             if g_v is None:                                   # zeroth order
                 g_v, g_P = r_v * dvh, r_P * dph
+            elif isinstance(g_v, str):                        # the measured history
+                g_v, g_P = self.history.fit(self.theta, (r_v * dvh, r_P * dph),
+                                            s.regularisation)
         for name, val in (("v_m", v_m), ("g_v", g_v), ("vhat_k", vh), ("dvhat_k", dvh),
                           ("r_v", r_v), ("P_m", P_m), ("g_P", g_P), ("Phat_k", ph),
                           ("dPhat_k", dph), ("r_P", r_P)):
             P[lay[name]] = val
+        return g_v, g_P
 
     def _bounds(self):
         s, th = self.settings, self.theta
@@ -235,10 +270,38 @@ class _GaitLoop:
         ubg = [0.0, lim.joint_angle, lim.joint_angle, lim.joint_velocity]
         return lbx, ubx, [-math.inf] * 4, ubg
 
+    def _measured_step(self):
+        """A settled measurement into the history; ``(v_m, P_m)``, or None to hold the
+        gait (no settled measurement yet, or a probe of the start gait was set)."""
+        s = self.settings
+        if not self._settled():
+            self.holds += 1
+            return None
+        v_m, P_m = self._period_means()
+        self.history.add(self.theta, v_m, P_m)
+        self.taken = True
+        n = len(self.history)
+        if s.modifiers == "first-order" and s.probe > 0 and n <= self.history.fitted:
+            start = self.history.points[0][0]
+            self.theta = start + s.probe * np.array(s.scale) * np.eye(4)[n - 1]
+            self.since, self.taken = self.t, False
+            self.probes.append([self.t, *map(float, self.theta)])
+            return None
+        return v_m, P_m
+
     def update(self, x) -> None:
         """Measure, solve and set the next gait (the gait in force if the solve fails)."""
-        v_m, P_m, g_v, g_P = self._measure(x)
-        self._modifiers(x, v_m, P_m, g_v, g_P)
+        s = self.settings
+        if self.measured:
+            means = self._measured_step()
+            if means is None:
+                return
+            v_m, P_m = means
+            g = "fit" if s.modifiers == "first-order" else None
+            g_v, g_P = self._modifiers(x, v_m, P_m, g, g)
+        else:
+            v_m, P_m, g_v, g_P = self._measure(x)
+            g_v, g_P = self._modifiers(x, v_m, P_m, g_v, g_P)
         lbx, ubx, lbg, ubg = self._bounds()
         w0, c0 = time.perf_counter(), time.process_time()
         sol = self.solver(x0=np.clip(self.theta, lbx, ubx), p=self.P, lbx=lbx, ubx=ubx,
@@ -249,11 +312,18 @@ class _GaitLoop:
         for key, val in (("t", self.t), ("wall", wall), ("cpu", cpu),
                          ("iters", stats["iter_count"]), ("solved", ok),
                          ("v_m", v_m), ("P_m", P_m),
-                         ("g_v", g_v if g_v is not None else np.full(4, np.nan)),
-                         ("g_P", g_P if g_P is not None else np.full(4, np.nan))):
+                         ("g_v", g_v if s.modifiers == "first-order" else np.full(4, np.nan)),
+                         ("g_P", g_P if s.modifiers == "first-order" else np.full(4, np.nan))):
             self.log[key].append(val)
-        if ok:
-            self.theta = np.array(sol["x"]).ravel()
+        new = np.array(sol["x"]).ravel() if ok else self.theta
+        if self.measured and s.modifiers == "first-order":
+            lo = np.array([1e-3, s.frequency_bounds[0], s.phase_shift_bounds[0], -math.inf])
+            hi = np.array([math.inf, s.frequency_bounds[1], s.phase_shift_bounds[1], math.inf])
+            move = self.history.excitation(new, s.excitation, g_P,
+                                           s.excitation_power * s.power_budget)
+            new = np.clip(new + move, lo, hi)
+        self.theta = new
+        self.since, self.taken = self.t, False
         self.log["theta"].append(self.theta.copy())
 
     def run(self, x, t_final: float, progress):
@@ -291,7 +361,9 @@ class _GaitLoop:
                 "gait_parameters": thetas.tolist(),
                 "measured_velocity": lg["v_m"], "measured_power": lg["P_m"],
                 "plant_velocity_gradient": [list(map(float, g)) for g in lg["g_v"]],
-                "plant_power_gradient": [list(map(float, g)) for g in lg["g_P"]]}
+                "plant_power_gradient": [list(map(float, g)) for g in lg["g_P"]],
+                "final_gait": list(map(float, self.theta)), "holds": self.holds,
+                "probes": self.probes}
         return MpcResult(traj, self.settings, np.array(lg["t"]), np.array(lg["wall"]),
                          np.array(lg["cpu"]), np.array(lg["iters"]),
                          np.array(lg["solved"], dtype=bool), thetas,

@@ -88,12 +88,26 @@ class GaitMpcSettings:
             ``"zeroth-order"`` (the plant's values, the predictor's gradients) or
             ``"none"`` (the predictor alone, the power in plant watts through the
             power map fitted at the start).
-        gradient_interval: the plant's gradients are fitted again after this many
+        plant_gradients: where the first-order modifiers' gradients come from:
+            ``"measured"`` (default: a least-squares fit of the plant's own settled
+            measurements, :mod:`snakeocp.mpc.gait_gradients`; an update waits for a
+            settled measurement, the gait in force held a gait period first) or
+            ``"oracle"`` (central differences of plant-model runs from the plant's
+            present state at every update: a perfect copy of the plant inside the
+            controller, which a robot does not have; kept for comparison).
+        history: ``K``, the settled measurements the fit keeps (``"measured"``).
+        probe: the start's probing steps in units of ``sigma`` (``"measured"``).
+        excitation: the bounded excitation in units of ``sigma`` (``"measured"``).
+        excitation_power: the most the excitation may change the fitted power, as a
+            fraction of ``power_budget`` (``"measured"``).
+        regularisation: ``mu``, the fit's ridge towards the predictor's scaled
+            gradients, per point in scaled units (``"measured"``).
+        gradient_interval: the oracle's gradients are fitted again after this many
             seconds [s] (0: at every update; ``math.inf``: once, at the start).
-        fd_step: the central-difference steps of the plant's gradients, per entry
-            of ``theta`` (rad, rad/s, rad, rad).
-        fd_periods: gait periods of each plant run of the gradient (means over the
-            last two).
+        fd_step: the oracle's central-difference steps, per entry of ``theta``
+            (rad, rad/s, rad, rad).
+        fd_periods: gait periods of each plant run of the oracle's gradient (means
+            over the last two).
         frequency_bounds: ``(omega_min, omega_max)`` [rad/s].
         phase_shift_bounds: ``(beta_min, beta_max)`` [rad].
         limits: joint limits (``joint_angle`` bounds ``alpha max_i w_i + |phi_0|``,
@@ -113,6 +127,12 @@ class GaitMpcSettings:
     trust_region: float = 0.2
     proximal: float = 0.05
     modifiers: str = "first-order"
+    plant_gradients: str = "measured"
+    history: int = 8
+    probe: float = 0.2
+    excitation: float = 0.05
+    excitation_power: float = 2e-3
+    regularisation: float = 1e-6
     gradient_interval: float = 0.0
     fd_step: tuple = (math.radians(0.5), math.radians(1.0), math.radians(0.5),
                       math.radians(0.5))
@@ -136,6 +156,17 @@ class GaitMpcSettings:
         if self.modifiers not in ("first-order", "zeroth-order", "none"):
             raise ValueError("modifiers must be 'first-order', 'zeroth-order' or 'none', "
                              f"got {self.modifiers!r}")
+        if self.plant_gradients not in ("measured", "oracle"):
+            raise ValueError("plant_gradients must be 'measured' or 'oracle', "
+                             f"got {self.plant_gradients!r}")
+        if isinstance(self.history, bool) or int(self.history) != self.history \
+                or self.history < 5:
+            raise ValueError(f"history must be an integer >= 5, got {self.history!r}")
+        for name in ("probe", "excitation", "excitation_power", "regularisation"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) \
+                    or not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a number >= 0, got {v!r}")
         for name in ("scale", "fd_step"):
             v = tuple(float(a) for a in getattr(self, name))
             if len(v) != 4 or not all(math.isfinite(a) and a > 0 for a in v):
@@ -173,7 +204,10 @@ class GaitMpcSettings:
                 "power_budget": self.power_budget, "power_backoff": self.power_backoff,
                 "scale": list(self.scale),
                 "trust_region": self.trust_region, "proximal": self.proximal,
-                "modifiers": self.modifiers,
+                "modifiers": self.modifiers, "plant_gradients": self.plant_gradients,
+                "history": self.history, "probe": self.probe,
+                "excitation": self.excitation, "excitation_power": self.excitation_power,
+                "regularisation": self.regularisation,
                 # None: once, at the start (JSON has no infinity)
                 "gradient_interval": (self.gradient_interval
                                       if math.isfinite(self.gradient_interval) else None),

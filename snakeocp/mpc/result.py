@@ -72,6 +72,11 @@ class MpcResult:
         w, c = self.solve_times[skip:], self.cpu_times[skip:]
         if w.size == 0:
             w, c = self.solve_times, self.cpu_times
+        if w.size == 0:                  # no solve in the run (a gait MPC still waiting)
+            return {key: None for key in ("median_solve_time", "p95_solve_time",
+                                          "max_solve_time", "median_cpu_time", "p95_cpu_time",
+                                          "max_cpu_time", "first_solve_time")} | {
+                "timing_skips_first": int(skip)}
         return {"median_solve_time": float(np.median(w)),
                 "p95_solve_time": float(np.percentile(w, 95)),
                 "max_solve_time": float(np.max(w)),
@@ -90,10 +95,11 @@ class MpcResult:
         T = self.period
         t_end = float(t[-1])
         last = (max(t_end - 60.0, 0.0), t_end)
+        its = self.iterations
         out = {**self.timing(),
-               "iterations_median": float(np.median(self.iterations)),
-               "iterations_max": int(np.max(self.iterations)),
-               "iterations_total": int(np.sum(self.iterations)),
+               "iterations_median": float(np.median(its)) if its.size else None,
+               "iterations_max": int(np.max(its)) if its.size else None,
+               "iterations_total": int(np.sum(its)),
                "steps": int(self.solved.size), "failures": self.failures,
                "mean_forward_velocity_last_60s": traj.mean_forward_velocity(last),
                "mean_power_last_60s": traj.mean_power(last),
