@@ -34,7 +34,8 @@ from .trajectory import Trajectory
 from .units import trajectory_units
 
 # closed_loop_functions lives in snakeocp.closedloop; re-exported for old callers
-__all__ = ["simulate", "SimulationError", "SimulationInterrupted", "closed_loop_functions"]
+__all__ = ["simulate", "SimulationError", "SimulationInterrupted", "closed_loop_functions",
+           "explain_failure"]
 
 
 class SimulationError(SolveFailure):
@@ -90,7 +91,13 @@ _FAILURE_WORDS = {
 }
 
 
-def _explain(err: Exception, max_steps: int) -> str:
+def explain_failure(err: Exception, max_steps: int) -> str:
+    """Why an integrator stopped, in words (from the failure code in its message).
+
+    Args:
+        err: the integrator's exception.
+        max_steps: the step limit it ran under (quoted for ``TOO_MUCH_WORK``).
+    """
     text = str(err)
     for code, words in _FAILURE_WORDS.items():
         if code in text:
@@ -285,7 +292,7 @@ class _Run:
         return Status.INTEGRATOR_FAILED, (
             f"integrator {self.solver} failed between t = {t_from:.6g} s and "
             f"t = {pts[reached]:.6g} s (offset phi_0 = {phi0:g}): "
-            f"{_explain(error, self.max_steps)}; the samples before are kept"), x_end
+            f"{explain_failure(error, self.max_steps)}; the samples before are kept"), x_end
 
 
 def _stats(buf) -> dict:

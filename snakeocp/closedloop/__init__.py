@@ -9,9 +9,11 @@ it (see that module's docstring for how each calls it).
 from .pd import (CONTROLLER_KINDS, SOLVERS, closed_loop_functions, closed_loop_jacobians,
                  commanded_acceleration_dae, gait_parameter_matrix, integrator_inputs,
                  loop_symbols, pd_command, segment_integrator)
+from .body import body_coordinates, body_loop, error_transition, pd_joint_motion
 from .reduced import body_vector_field, full_state, joint_and_body_indices, joint_motion
 
 __all__ = ["CONTROLLER_KINDS", "SOLVERS", "closed_loop_functions", "closed_loop_jacobians",
            "commanded_acceleration_dae", "gait_parameter_matrix", "integrator_inputs",
            "loop_symbols", "pd_command", "segment_integrator",
-           "body_vector_field", "full_state", "joint_and_body_indices", "joint_motion"]
+           "body_vector_field", "full_state", "joint_and_body_indices", "joint_motion",
+           "body_coordinates", "body_loop", "error_transition", "pd_joint_motion"]

@@ -2,7 +2,9 @@
 
 * :class:`SweepSpec` (``spec.py``): what is swept, validated before any work;
   the sweepable names, their units and ranges (``parameters.py``);
-* :func:`evaluate_point` (``evaluate.py``): one point -> metrics;
+* :func:`evaluate_point` (``evaluate.py``): one point -> metrics; compiled and
+  under the acceleration PD, on the body states of the reduced closed loop in
+  one call into generated C (``reduced.py``);
 * :class:`SweepStore`, :func:`results_dataset` (``store.py``): the incremental
   JSON-lines result file and its labelled xarray export;
 * :func:`run_sweep` (``runner.py``): serial, process-pool or Dask execution;

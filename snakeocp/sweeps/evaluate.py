@@ -60,7 +60,8 @@ from .. import metrics
 from ..gaits import Gait, JointPD
 from ..models import cached_model
 from ..params import params_class
-from ..simulate import simulate
+from ..simulate import explain_failure, simulate
+from . import reduced
 
 __all__ = ["evaluate_point", "trajectory_metrics", "nan_metrics", "get_model", "METRICS",
            "METRIC_UNITS"]
@@ -163,6 +164,27 @@ def evaluate_point(settings: dict) -> dict:
         return _evaluate(settings)
 
 
+def _run(model, gait, ctrl, params, timepts, s: dict):
+    """``(trajectory or reduced samples, why it failed or "")`` of one point:
+    compiled and under the acceleration PD, the body states of the reduced closed
+    loop (:mod:`.reduced`); otherwise :func:`~snakeocp.simulate.simulate`."""
+    if reduced.applies(model, ctrl.kind):
+        p = model.params_vector(params)
+        samples, error = reduced.simulate_body(model, gait, ctrl, p, float(timepts[-1]),
+                                               len(timepts) - 1, s["rtol"], s["atol"])
+        if not error:
+            return samples, ""
+        t = samples.t
+        return samples, (f"integrator dop853 (reduced closed loop) failed between t = "
+                         f"{t[-1]:.6g} s and t = {timepts[min(len(t), len(timepts) - 1)]:.6g} "
+                         f"s (offset phi_0 = {float(gait.offset(0.0)):g}): "
+                         f"{explain_failure(RuntimeError(error), reduced.MAX_STEPS)}; "
+                         "the samples before are kept")
+    traj = simulate(model, gait, ctrl, timepts=timepts, params=params, solver=s["solver"],
+                    rtol=s["rtol"], atol=s["atol"], raise_on_failure=False)
+    return traj, ("" if traj.success else traj.message)
+
+
 def _evaluate(s: dict) -> dict:
     wall0 = time.perf_counter()
     values = s["values"]
@@ -180,12 +202,10 @@ def _evaluate(s: dict) -> dict:
         period = gait.period
         n_samples = int(round(s["periods"] * s["samples_per_period"]))
         timepts = np.linspace(0.0, s["periods"] * period, n_samples + 1)
-        traj = simulate(model, gait, ctrl, timepts=timepts, params=params,
-                        solver=s["solver"], rtol=s["rtol"], atol=s["atol"],
-                        raise_on_failure=False)
+        traj, why = _run(model, gait, ctrl, params, timepts, s)
         out["simulated_time"] = float(traj.t[-1] - traj.t[0])
-        if not traj.success:
-            out["status"], out["reason"] = "failed", traj.message
+        if why:
+            out["status"], out["reason"] = "failed", why
         elif not (np.all(np.isfinite(traj.x)) and np.all(np.isfinite(traj.u))):
             out["status"] = "failed"
             out["reason"] = "the state or actuator values became non-finite"

@@ -132,7 +132,10 @@ class SweepSpec:
         options: structural model options (complex: ``quadratic_drag``,
             ``current``).
         rtol, atol: integrator tolerances.
-        solver: ``"idas"`` or ``"cvodes"``.
+        solver: ``"idas"`` or ``"cvodes"``: the full loop's integrator where
+            compilation is off or the controller is ``"torque"``; compiled under
+            the acceleration PD every point runs the reduced closed loop on DOP853
+            at ``rtol``, ``atol`` instead (:mod:`snakeocp.sweeps.reduced`).
         schedule: a gait schedule's tables (``Schedule.to_dict()``, the file of
             ``snakeocp calibrate --schedule``) for the control-oriented model, or
             None. With it ``alpha`` and ``offset`` are the complex model's joint

@@ -1,0 +1,137 @@
+"""The compiled sweep evaluator (body states of the reduced closed loop, DOP853)
+against IDAS: its records may differ from today's IDAS records (the virtual
+machine, the sweep's tolerance 1e-6) by no more than IDAS's own error, measured
+against IDAS at 1e-11, per record quantity, over the benchmark sweep's range
+(alpha 5-40 deg, omega 60-180 deg/s, beta 10-80 deg: its eight corners and the
+centre).
+
+    python tests/test_sweep_reduced.py      # the table of benchmarks/README.md
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from snakeocp import compiled
+from snakeocp.sweeps import SweepSpec, evaluate_point
+from snakeocp.sweeps import reduced as reduced_evaluator
+
+pytestmark = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
+
+#: the record's numeric quantities compared
+QUANTITIES = ("mean_forward_velocity", "mean_power", "mean_absolute_power",
+              "cost_of_transport", "specific_cost_of_transport", "turning_rate",
+              "steady_change", "max_abs_actuator")
+#: the benchmark sweep's corners (alpha, omega, beta) [deg, deg/s, deg] and centre
+CORNERS = [(a, w, b) for a in (5, 40) for w in (60, 180) for b in (10, 80)]
+CENTRE = (20, 120, 40)
+#: the reference's own error: IDAS at 1e-11 is not exact (relative to the value)
+REFERENCE_ERROR = 1e-9
+
+
+def _spec(point, rtol: float, model: str = "complex") -> SweepSpec:
+    a, w, b = np.radians(point)
+    return SweepSpec(model=model, grid={"alpha": [a], "omega": [w], "beta": [b]},
+                     base={"n_links": 10}, periods=5, average_periods=2,
+                     samples_per_period=20, rtol=rtol, atol=rtol)
+
+
+def _records(points, rtol: float, compiled_on: bool, model: str = "complex") -> list[dict]:
+    compiled.set_enabled(compiled_on)
+    try:
+        return [evaluate_point(_spec(p, rtol, model).settings(0)) for p in points]
+    finally:
+        compiled.set_enabled(None)
+
+
+def record_errors(points, model: str = "complex") -> list[dict]:
+    """Per point and quantity: ``(reduced error, IDAS error)`` against IDAS at 1e-11.
+
+    Args:
+        points: (alpha, omega, beta) in deg, deg/s, deg.
+        model: the model.
+    """
+    ref = _records(points, 1e-11, False, model)
+    idas = _records(points, 1e-6, False, model)
+    new = _records(points, 1e-6, True, model)
+    rows = []
+    for p, r, i, n in zip(points, ref, idas, new):
+        assert r["status"] == i["status"] == n["status"] == "ok", (p, n["reason"])
+        assert r["steady_state"] == n["steady_state"]
+        rows.append({"point": p, **{k: (abs(n[k] - r[k]), abs(i[k] - r[k]), r[k])
+                                    for k in QUANTITIES}})
+    return rows
+
+
+def _check(rows):
+    bad = [(row["point"], k, new, idas) for row in rows for k, (new, idas, ref) in row.items()
+           if k != "point" and not new <= max(idas, REFERENCE_ERROR * abs(ref))]
+    assert not bad, f"reduced error above IDAS's (point, quantity, reduced, IDAS): {bad}"
+
+
+@pytest.fixture(scope="module")
+def module_cache(tmp_path_factory):
+    """One cold cache for the module: each library is compiled once (CI's cost)."""
+    return tmp_path_factory.mktemp("sweep_reduced") / "cache"
+
+
+@pytest.fixture
+def cache(module_cache, monkeypatch):
+    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(module_cache))
+    monkeypatch.delenv("SNAKEOCP_CC", raising=False)
+    yield module_cache
+
+
+def test_the_centre_is_within_idas_error(cache):
+    """The benchmark's centre gait, complex model: every quantity within IDAS's error."""
+    _check(record_errors([CENTRE]))
+
+
+@pytest.mark.slow
+def test_the_corners_are_within_idas_error(cache):
+    """The eight corners of the benchmark sweep's range, complex model."""
+    _check(record_errors(CORNERS))
+
+
+@pytest.mark.slow
+def test_the_control_oriented_model_is_within_idas_error(cache):
+    """Two corners and the centre on the control-oriented model (the joints are
+    state entries there: the same body coordinates up to a permutation)."""
+    _check(record_errors([CORNERS[0], CORNERS[-1], CENTRE], "control-oriented"))
+
+
+def test_a_failure_is_a_record_in_words(cache, monkeypatch):
+    """The integrator's failure becomes the failed record of today's path: status
+    "failed", NaN metrics and the reason in words with the time it stopped."""
+    monkeypatch.setattr(reduced_evaluator, "MAX_STEPS", 1)
+    spec = _spec(CENTRE, 1e-6)
+    compiled.set_enabled(True)
+    try:
+        out = evaluate_point(spec.settings(0))
+    finally:
+        compiled.set_enabled(None)
+    assert out["status"] == "failed"
+    assert math.isnan(out["mean_forward_velocity"]) and out["steady_state"] is False
+    assert "failed between t = 0 s and t = 0.15 s" in out["reason"], out["reason"]
+    assert "took more than max_steps = 1 steps" in out["reason"], out["reason"]
+
+
+def _table(rows) -> str:
+    lines = ["| quantity | reduced, largest error | IDAS 1e-6, largest error | "
+             "points where reduced <= IDAS |", "|---|---|---|---|"]
+    for k in QUANTITIES:
+        new = [row[k][0] for row in rows]
+        idas = [row[k][1] for row in rows]
+        ok = sum(n <= max(i, REFERENCE_ERROR * abs(row[k][2]))
+                 for n, i, row in zip(new, idas, rows))
+        lines.append(f"| {k} | {max(new):.1e} | {max(idas):.1e} | {ok}/{len(rows)} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    model = sys.argv[1] if len(sys.argv) > 1 else "complex"
+    print(_table(record_errors(CORNERS + [CENTRE], model)))
