@@ -29,12 +29,17 @@ QUANTITIES = ("mean_forward_velocity", "mean_power", "mean_absolute_power",
 #: the benchmark sweep's corners (alpha, omega, beta) [deg, deg/s, deg] and centre
 CORNERS = [(a, w, b) for a in (5, 40) for w in (60, 180) for b in (10, 80)]
 CENTRE = (20, 120, 40)
-#: the reference's own error: IDAS at 1e-11 is not exact (relative to the value)
-REFERENCE_ERROR = 1e-9
+#: the reference's own error: IDAS at 1e-11 is not exact (relative to the value,
+#: and in absolute terms for quantities at rounding level, such as the turning
+#: rate of a symmetric gait, 1e-16 rad/s); differences below it are not measured
+REFERENCE_ERROR, ABSOLUTE_FLOOR = 1e-9, 1e-12
 
 
 def _spec(point, rtol: float, model: str = "complex") -> SweepSpec:
+    """One gait ``(alpha, omega, beta)``: alpha in deg for revolute joints, in m for
+    prismatic ones (the control-oriented model), omega in deg/s, beta in deg."""
     a, w, b = np.radians(point)
+    a = a if model == "complex" else point[0]
     return SweepSpec(model=model, grid={"alpha": [a], "omega": [w], "beta": [b]},
                      base={"n_links": 10}, periods=5, average_periods=2,
                      samples_per_period=20, rtol=rtol, atol=rtol)
@@ -67,9 +72,13 @@ def record_errors(points, model: str = "complex") -> list[dict]:
     return rows
 
 
+def _allowed(idas_error: float, ref: float) -> float:
+    return max(idas_error, REFERENCE_ERROR * abs(ref), ABSOLUTE_FLOOR)
+
+
 def _check(rows):
     bad = [(row["point"], k, new, idas) for row in rows for k, (new, idas, ref) in row.items()
-           if k != "point" and not new <= max(idas, REFERENCE_ERROR * abs(ref))]
+           if k != "point" and not new <= _allowed(idas, ref)]
     assert not bad, f"reduced error above IDAS's (point, quantity, reduced, IDAS): {bad}"
 
 
@@ -91,7 +100,6 @@ def test_the_centre_is_within_idas_error(cache):
     _check(record_errors([CENTRE]))
 
 
-@pytest.mark.slow
 def test_the_corners_are_within_idas_error(cache):
     """The eight corners of the benchmark sweep's range, complex model."""
     _check(record_errors(CORNERS))
@@ -101,7 +109,8 @@ def test_the_corners_are_within_idas_error(cache):
 def test_the_control_oriented_model_is_within_idas_error(cache):
     """Two corners and the centre on the control-oriented model (the joints are
     state entries there: the same body coordinates up to a permutation)."""
-    _check(record_errors([CORNERS[0], CORNERS[-1], CENTRE], "control-oriented"))
+    _check(record_errors([(0.01, 60, 10), (0.1, 180, 80), (0.05, 120, 40)],
+                         "control-oriented"))
 
 
 def test_a_failure_is_a_record_in_words(cache, monkeypatch):
@@ -126,7 +135,7 @@ def _table(rows) -> str:
     for k in QUANTITIES:
         new = [row[k][0] for row in rows]
         idas = [row[k][1] for row in rows]
-        ok = sum(n <= max(i, REFERENCE_ERROR * abs(row[k][2]))
+        ok = sum(n <= _allowed(i, row[k][2])
                  for n, i, row in zip(new, idas, rows))
         lines.append(f"| {k} | {max(new):.1e} | {max(idas):.1e} | {ok}/{len(rows)} |")
     return "\n".join(lines)
