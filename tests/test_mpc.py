@@ -7,6 +7,7 @@ acceptance runs of the issue are marked slow.
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -16,6 +17,7 @@ from snakeocp.mpc import (MpcLimits, MpcSettings, MpcWeights, PredictionSolver, 
                           power_parameters,
                           gait_vector, initial_plan, run_mpc, state_map, transcribe)
 from snakeocp.mpc.loop import RAM2016_GAIT
+from snakeocp.mpc.solvers import solver_options
 
 
 @pytest.fixture(scope="module")
@@ -87,6 +89,11 @@ def test_stage_map_joints_are_double_integrators(predictor):
 
 
 def _fixed_step(predictor, solver, stages=8, objective="path", **kw):
+    tr, s, w0, P = _fixed_problem(predictor, solver, stages, objective, **kw)
+    return tr, PredictionSolver(tr, s).solve(w0, P), s
+
+
+def _fixed_problem(predictor, solver, stages=8, objective="path", **kw):
     s = MpcSettings(nlp_solver=solver, stages=stages, objective=objective, compile=False,
                     tol=1e-8, max_iter=200, power_budget=0.3, power_scale=4.0, **kw)
     tr = transcribe(predictor, s)
@@ -100,7 +107,7 @@ def _fixed_step(predictor, solver, stages=8, objective="path", **kw):
     P[lay["weights"]] = s.weights.vector()
     P[lay["energy_budget"]], P[lay["stage_power"]] = power_parameters(s, s.power_scale)
     w0 = initial_plan(tr, predictor, s, x0, P, RAM2016_GAIT)
-    return tr, PredictionSolver(tr, s).solve(w0, P), s
+    return tr, s, w0, P
 
 
 def _start_plan(tr, predictor, s):
@@ -178,6 +185,28 @@ def test_rti_reduces_the_cost_of_the_start_plan(predictor):
     _, rti, _ = _fixed_step(predictor, "rti")
     assert rti.status.ok, rti.message
     assert ref.cost <= rti.cost + 1e-9
+
+
+@pytest.mark.parametrize("qp_solver", ["hpipm", "qrqp"])
+def test_rti_step_is_sqpmethods_first_iteration(predictor, qp_solver):
+    """The RTI's one-call step (QP data, QP, full step) is sqpmethod's first
+    iteration with the same Gauss-Newton Hessian, regularisation and QP: the same
+    plan, multipliers and cost, to rounding."""
+    tr, s, w0, P = _fixed_problem(predictor, "rti", qp_solver=qp_solver)
+    plugin, opts = solver_options(s, tr)
+    sqp = ca.nlpsol("sqp", plugin, tr.nlp, {**opts, "hess_lag": tr.gauss_newton,
+                                            "expand": True})
+    ref = sqp(x0=w0, p=P, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+    w_ref = np.array(ref["x"]).ravel()
+    one = PredictionSolver(tr, s)
+    assert one.one_call
+    sol = one.solve(w0, P)
+    assert sol.status.ok, sol.message
+    step = np.max(np.abs(w_ref - w0))
+    assert step > 1e-2                                   # a real step was taken
+    assert np.max(np.abs(sol.w - w_ref)) < 1e-9 * step
+    assert np.max(np.abs(sol.lam_g - np.array(ref["lam_g"]).ravel())) < 1e-6
+    assert sol.cost == pytest.approx(float(ref["f"]), rel=1e-10)
 
 
 def test_closed_loop_on_the_control_oriented_plant_turns_towards_the_path(predictor):

@@ -7,15 +7,20 @@ iteration.
 * ``"ipopt"``: IPOPT with MUMPS, the same NLP, the reference every converged
   solver is compared with;
 * ``"rti"``: one SQP iteration per control step from the shifted previous plan
-  (sqpmethod, exact Hessian regularised to be positive definite, the QP solver
-  ``qrqp`` or ``hpipm``), the real-time iteration of Diehl et al.: it does not
-  converge per step, and is judged by the closed loop it gives.
+  (the QP solver ``qrqp`` or ``hpipm``), the real-time iteration of Diehl et
+  al.: it does not converge per step, and is judged by the closed loop it gives.
+  With the Gauss-Newton Hessian (the default) the step is one CasADi Function,
+  :func:`rti_step_function`: QP data at the plan, the QP, the full step, the
+  objective and constraints at the new plan; with the exact Hessian it is
+  sqpmethod with ``max_iter = 1``. Both take the same step (the Hessian
+  regularised by Gershgorin's bound to a margin of 1e-6, as sqpmethod's
+  ``convexify_strategy="regularize"``; 2.5e-10 apart in the plan).
 
 Compiled code: the NLP's functions (objective, constraints, their gradients,
-Jacobian and the Hessian of the Lagrangian) are generated as C by CasADi
-(``generate_dependencies``), compiled once and cached by
-:func:`snakeocp.compiled.compile_library`, and the solver is built on the
-library, so a later process loads them in milliseconds.
+Jacobian and the Hessian of the Lagrangian; for the RTI step its QP data and
+its objective and constraints) are generated as C by CasADi, compiled once and
+cached by :mod:`snakeocp.compiled`, so a later process loads them in
+milliseconds.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ from ..status import Status
 from .problem import MpcSettings
 from .transcription import Transcription, bounded_nodes
 
-__all__ = ["PredictionSolver", "StepSolution"]
+__all__ = ["PredictionSolver", "StepSolution", "rti_step_function", "solver_options"]
 
 
 @dataclass(frozen=True)
@@ -65,7 +70,15 @@ class StepSolution:
     constraint_violation: float
 
 
-def _solver_options(settings: MpcSettings, tr: Transcription) -> tuple[str, dict]:
+def solver_options(settings: MpcSettings, tr: Transcription) -> tuple[str, dict]:
+    """``(plugin, options)`` of CasADi's ``nlpsol`` for ``settings.nlp_solver``
+    (the RTI's: sqpmethod with one iteration; its ``qpsol_options`` are also those
+    of :func:`rti_step_function`'s QP).
+
+    Args:
+        settings: the controller's settings.
+        tr: the transcription (the stage sizes hpipm needs).
+    """
     if settings.nlp_solver == "ipopt":
         return "ipopt", {"ipopt": {"tol": settings.tol, "max_iter": settings.max_iter,
                                    "print_level": 0, "sb": "yes",
@@ -94,6 +107,63 @@ def _solver_options(settings: MpcSettings, tr: Transcription) -> tuple[str, dict
                          "error_on_fail": False}
 
 
+def _regularised(H: ca.MX, margin: float) -> ca.MX:
+    """``H + r I`` with ``r = max(0, margin - l)``, ``l`` Gershgorin's lower bound
+    on the eigenvalues of the symmetric ``H`` (sqpmethod's ``"regularize"``)."""
+    n = H.shape[0]
+    H = H + ca.MX(ca.Sparsity.diag(n), 0)          # the diagonal, structurally
+    d = ca.diag(H)
+    lower = ca.mmin(d - (ca.sum1(ca.fabs(H)).T - ca.fabs(d)))
+    return H + ca.fmax(0, margin - lower) * ca.MX.eye(n)
+
+
+def _maybe_compiled(f: ca.Function, compile_: bool) -> ca.Function:
+    """``f`` compiled (cached C) when asked and possible, else expanded to SX."""
+    if compile_ and compiled.enabled():
+        return compiled.compile_function(f, with_jacobian=False)
+    return f.expand()
+
+
+def rti_step_function(tr: Transcription, qp_solver: str, qp_options: dict,
+                      compile_: bool = True, margin: float = 1e-6) -> ca.Function:
+    """``(w0, P) -> (w, lam_g, f, g)``: one real-time iteration as one Function.
+
+    The QP at ``w0`` (the Gauss-Newton Hessian ``tr.gauss_newton`` regularised as
+    :func:`_regularised`, the objective's gradient, the constraints and their
+    Jacobian, all from one generated function), solved by ``qp_solver``; the full
+    step ``w = w0 + dw``; the QP's constraint multipliers; the objective and the
+    constraints at ``w`` (a second generated function). sqpmethod with
+    ``max_iter = 1`` takes the same step; this one skips its second Jacobian, its
+    line search and its per-call bookkeeping.
+
+    Args:
+        tr: the transcription.
+        qp_solver: a CasADi conic plugin (``"hpipm"`` or ``"qrqp"``).
+        qp_options: the plugin's options (hpipm: the stage sizes).
+        compile_: generate and cache C for the two functions (else SX on the VM).
+        margin: the regularisation's lower bound on the Hessian's eigenvalues.
+    """
+    nlp = tr.nlp
+    w, P = nlp["x"], nlp["p"]
+    H = _regularised(tr.gauss_newton(w, P, 1.0, ca.MX.zeros(nlp["g"].shape[0])), margin)
+    J = ca.jacobian(nlp["g"], w)
+    data = _maybe_compiled(ca.Function("mpc_rti_qp_data", [w, P],
+                                       [H, ca.gradient(nlp["f"], w), J, nlp["g"]],
+                                       ["w", "P"], ["H", "grad_f", "jac_g", "g"]), compile_)
+    fg = _maybe_compiled(ca.Function("mpc_rti_fg", [w, P], [nlp["f"], nlp["g"]],
+                                     ["w", "P"], ["f", "g"]), compile_)
+    qp = ca.conic("mpc_rti_qp", qp_solver, {"h": H.sparsity(), "a": J.sparsity()},
+                  qp_options)
+    w0, P0 = ca.MX.sym("w0", w.shape[0]), ca.MX.sym("P", P.shape[0])
+    Hk, gk, Jk, g0 = data(w0, P0)
+    lbw, ubw, lbg, ubg = (ca.DM(v) for v in (tr.lbw, tr.ubw, tr.lbg, tr.ubg))
+    sol = qp(h=Hk, g=gk, a=Jk, lba=lbg - g0, uba=ubg - g0, lbx=lbw - w0, ubx=ubw - w0)
+    w1 = w0 + sol["x"]
+    f1, g1 = fg(w1, P0)
+    return ca.Function("mpc_rti_step", [w0, P0], [w1, sol["lam_a"], f1, g1],
+                       ["w0", "P"], ["w", "lam_g", "f", "g"])
+
+
 class PredictionSolver:
     """A solver of one :class:`Transcription`, built once and called every step.
 
@@ -105,11 +175,16 @@ class PredictionSolver:
     def __init__(self, transcription: Transcription, settings: MpcSettings):
         self.tr = transcription
         self.settings = settings
-        plugin, opts = _solver_options(settings, transcription)
+        plugin, opts = solver_options(settings, transcription)
         if plugin == "sqpmethod" and settings.hessian == "gauss-newton":
             opts["hess_lag"] = transcription.gauss_newton
         t0 = time.perf_counter()
-        self.solver = self._build(plugin, opts)
+        self.one_call = plugin == "sqpmethod" and settings.hessian == "gauss-newton"
+        if self.one_call:
+            self.solver = rti_step_function(transcription, settings.qp_solver,
+                                            opts["qpsol_options"], settings.compile)
+        else:
+            self.solver = self._build(plugin, opts)
         self.build_time = time.perf_counter() - t0
         self.plugin = plugin
 
@@ -140,10 +215,13 @@ class PredictionSolver:
             P: the parameter vector.
             lam_g0: start multipliers (RTI uses them).
         """
-        args = {"x0": w0, "p": P, "lbx": self.tr.lbw, "ubx": self.tr.ubw,
-                "lbg": self.tr.lbg, "ubg": self.tr.ubg}
-        if lam_g0 is not None:
-            args["lam_g0"] = lam_g0
+        if self.one_call:
+            args = {"w0": w0, "P": P}
+        else:
+            args = {"x0": w0, "p": P, "lbx": self.tr.lbw, "ubx": self.tr.ubw,
+                    "lbg": self.tr.lbg, "ubg": self.tr.ubg}
+            if lam_g0 is not None:
+                args["lam_g0"] = lam_g0
         c0, t0 = time.process_time(), time.perf_counter()
         try:
             res = self.solver(**args)
@@ -151,7 +229,12 @@ class PredictionSolver:
         except RuntimeError as err:
             res, error = None, str(err).strip().splitlines()[-1]
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        stats = self.solver.stats()
+        if self.one_call and res is not None:
+            res = {"x": res["w"], **res}
+            # one step by construction: judged below by its finiteness alone
+            stats = {"return_status": "Step_Taken", "iter_count": 1}
+        else:
+            stats = self.solver.stats() if res is not None else {}
         if res is None:
             return StepSolution(np.asarray(w0, float), np.zeros(self.tr.lbg.size), math.nan,
                                 Status.SOLVER_FAILED, f"the solve raised: {error}",
@@ -180,9 +263,10 @@ class PredictionSolver:
         else:
             # a real-time iteration takes one step by design: it succeeds when the
             # QP was solved and the step is finite and (nearly) feasible
-            took_step = rs in ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
+            took_step = rs in ("Maximum_Iterations_Exceeded", "Solve_Succeeded", "Step_Taken")
             status = Status.SUCCESS if took_step and finite else Status.SOLVER_FAILED
             iters = max(iters, 1)
         if status.ok and not ok_viol and self.settings.nlp_solver != "rti":
             status = Status.INFEASIBLE
-        return status, f"{rs} ({self.plugin}, {iters} iterations)", iters
+        how = f"{self.settings.qp_solver} QP" if self.one_call else self.plugin
+        return status, f"{rs} ({how}, {iters} iterations)", iters
