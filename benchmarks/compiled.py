@@ -16,15 +16,16 @@ time is reported) and later uses load it.
   compiled DOP853 integrator (``solver="dop853"``, named in
   ``*_fig5_equal_accuracy_solver``; wall, ``_cpu``: CPU times), ``..._idas``,
   ``..._cvodes``, ``..._dop853`` the same with each compiled solver.
-* ``startup``: whole processes (the first run stores the graphs and runs on the
-  VM, the second compiles the DAE, later runs load it), as a user runs them
-  (bytecode cache on), interleaved so that each ratio compares runs under the same
-  load: ``python -c "import numpy, casadi"`` (the floor),
-  ``snakeocp simulate --scenario fig5 --model complex --json`` with a warm cache,
-  the same with ``--t-final 1`` (the command's start-up without the 200 s run:
-  ``complex_fig5_startup_over_import_floor``), with ``--solver dop853`` at its
-  equal-accuracy tolerance (``..._whole_process_over_import_floor_dop853``) and
-  with ``--no-compile``, and the numpy baseline in a fresh process
+* ``startup``: whole processes (the first run stores the graphs and compiles
+  DOP853's library; IDAS's first run is on the VM, its second compiles the DAE,
+  later runs load it), as a user runs them (bytecode cache on), interleaved so
+  that each ratio compares runs under the same load: ``python -c "import numpy,
+  casadi"`` (the floor), ``snakeocp simulate --scenario fig5 --model complex
+  --json`` with a warm cache (``--solver auto``, the default: DOP853 at its own
+  1e-5), the same with ``--t-final 1`` (the command's start-up without the 200 s
+  run: ``complex_fig5_startup_over_import_floor``), with ``--solver idas`` (IDAS
+  at 1e-8, the default before auto: ``..._whole_process_over_import_floor_idas``)
+  and with ``--no-compile``, and the numpy baseline in a fresh process
   (``baseline_fig5.py``, RK45 at the equal-accuracy tolerance 1e-6).
 * ``command_startup``: ``snakeocp COMMAND --help`` for every command against the
   floor (what each command imports and parses).
@@ -131,7 +132,8 @@ def bench_inprocess(name: str, repeats: int, tol: float = 1e-6) -> dict:
     timepts = sc.timepts()
     compiled.set_enabled(False)
     model = make_model(name, params)
-    ref_run = simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=1e-11, atol=1e-11)
+    ref_run = simulate(model, sc.gait, sc.controller, solver="idas",
+                       timepts=timepts, rtol=1e-11, atol=1e-11)
     ref = ref_run.cm_position[-1]
     cls = bn.ComplexRHS if name == "complex" else bn.ControlOrientedRHS
     rhs = cls(**_rhs_kwargs(name, params, sc.gait, sc.controller))
@@ -251,24 +253,26 @@ def bench_command_startup(repeats: int, env: dict) -> dict:
             "over_import_floor": {k: v[0] / floor for k, v in rows.items() if k != "floor"}}
 
 
-def bench_startup(repeats: int, cache: Path, dop853_tol: float = 1e-5) -> dict:
+def bench_startup(repeats: int, cache: Path) -> dict:
     """Whole processes of the Fig. 5 command against the import floor, interleaved
-    (see the module docstring); ``dop853_tol``: the tolerance of the DOP853 row."""
+    (see the module docstring): the command as a user types it (``--solver auto``,
+    the default: DOP853 at its own 1e-5 where compiled code runs), its start-up
+    (``--t-final 1``), IDAS at 1e-8 (``--solver idas``, the default until auto) and
+    ``--no-compile`` (IDAS on the VM)."""
     env = user_environment(cache)
     py = sys.executable
     sim_cmd = [py, "-m", "snakeocp", "simulate", "--scenario", "fig5", "--model", "complex",
                "--json"]
-    dop853_cmd = sim_cmd + ["--solver", "dop853", "--rtol", f"{dop853_tol:g}", "--atol",
-                            f"{dop853_tol:g}"]
+    idas_cmd = sim_cmd + ["--solver", "idas"]
     _child_cpu()
-    cold, _, _ = _run_process(sim_cmd, env)     # first run: graphs stored, VM integrators
-    compiling, _, _ = _run_process(sim_cmd, env)  # second run: the DAE is compiled
-    _run_process(dop853_cmd, env)               # its library compiled
+    cold, _, _ = _run_process(sim_cmd, env)     # first run: graphs stored, DOP853 compiled
+    _run_process(idas_cmd, env)                 # IDAS's first run: VM integrators
+    compiling, _, _ = _run_process(idas_cmd, env)  # second run: the DAE is compiled
     rows = _interleaved({"floor": [py, "-c", "import numpy, casadi"], "warm": sim_cmd,
-                         "start_up": sim_cmd + ["--t-final", "1"], "dop853": dop853_cmd,
+                         "start_up": sim_cmd + ["--t-final", "1"], "idas": idas_cmd,
                          "no_compile": sim_cmd + ["--no-compile"]}, env, repeats)
     (floor, floor_cpu, _), (warm, warm_cpu, out_warm) = rows["floor"], rows["warm"]
-    (up, up_cpu, _), (dop, dop_cpu, out_dop) = rows["start_up"], rows["dop853"]
+    (up, up_cpu, _), (idas, idas_cpu, out_idas) = rows["start_up"], rows["idas"]
     vm, vm_cpu, out_vm = rows["no_compile"]
     params, sc = paper_params("complex"), paper_scenario("fig5", "complex")
     cfg = {"model": "complex", "rhs": _rhs_kwargs("complex", params, sc.gait, sc.controller),
@@ -280,23 +284,26 @@ def bench_startup(repeats: int, cache: Path, dop853_tol: float = 1e-5) -> dict:
         base, _ = _process([py, str(HERE / "baseline_fig5.py"), fh.name], env, 1)
     finally:
         os.unlink(fh.name)
-    same = json.loads(out_warm)["final_position"] == json.loads(out_vm)["final_position"]
+    warm_json, vm_json = json.loads(out_warm), json.loads(out_vm)
+    same = json.loads(out_idas)["final_position"] == vm_json["final_position"]
     return {"import_floor_s": floor, "cold_cache_s": cold, "compiling_run_s": compiling,
-            "warm_cache_s": warm, "start_up_s": up, "dop853_s": dop, "dop853_tol": dop853_tol,
-            "no_compile_s": vm, "baseline_process_s": base,
+            "warm_cache_s": warm, "start_up_s": up, "idas_s": idas, "no_compile_s": vm,
+            "baseline_process_s": base, "warm_integrator": warm_json["integrator"],
             "import_floor_cpu_s": floor_cpu, "warm_cache_cpu_s": warm_cpu,
-            "start_up_cpu_s": up_cpu, "dop853_cpu_s": dop_cpu,
+            "start_up_cpu_s": up_cpu, "idas_cpu_s": idas_cpu,
             "no_compile_cpu_s": vm_cpu, "load_average": list(os.getloadavg()),
             "compile_cost_s": compiling - vm, "same_result_as_no_compile": same,
-            "dop853_final_position": json.loads(out_dop)["final_position"],
+            "warm_final_position": warm_json["final_position"],
+            "warm_minus_no_compile_m": float(np.linalg.norm(
+                np.subtract(warm_json["final_position"], vm_json["final_position"]))),
             "complex_fig5_whole_process_over_import_floor": warm / floor,
             "complex_fig5_whole_process_over_import_floor_cpu": warm_cpu / floor_cpu,
             "complex_fig5_startup_over_import_floor": up / floor,
             "complex_fig5_startup_over_import_floor_cpu": up_cpu / floor_cpu,
-            "complex_fig5_whole_process_over_import_floor_dop853": dop / floor,
-            "complex_fig5_whole_process_over_import_floor_dop853_cpu": dop_cpu / floor_cpu,
+            "complex_fig5_whole_process_over_import_floor_idas": idas / floor,
+            "complex_fig5_whole_process_over_import_floor_idas_cpu": idas_cpu / floor_cpu,
             "complex_fig5_whole_process_speedup": base / warm,
-            "complex_fig5_whole_process_speedup_dop853": base / dop,
+            "complex_fig5_whole_process_speedup_idas": base / idas,
             "complex_fig5_whole_process_speedup_no_compile": base / vm}
 
 
@@ -347,10 +354,10 @@ STARTUP_KEYS = ("complex_fig5_whole_process_over_import_floor",
                 "complex_fig5_whole_process_over_import_floor_cpu",
                 "complex_fig5_startup_over_import_floor",
                 "complex_fig5_startup_over_import_floor_cpu",
-                "complex_fig5_whole_process_over_import_floor_dop853",
-                "complex_fig5_whole_process_over_import_floor_dop853_cpu",
+                "complex_fig5_whole_process_over_import_floor_idas",
+                "complex_fig5_whole_process_over_import_floor_idas_cpu",
                 "complex_fig5_whole_process_speedup",
-                "complex_fig5_whole_process_speedup_dop853")
+                "complex_fig5_whole_process_speedup_idas")
 
 
 def run_fig5_and_startup(repeats: int, cache: Path) -> dict:
@@ -393,8 +400,7 @@ def run_fig5_and_startup(repeats: int, cache: Path) -> dict:
                 f"({r['speedup_equal_accuracy_dop853']:.1f}x, CPU "
                 f"{r['speedup_equal_accuracy_dop853_cpu']:.1f}x); same result as the VM: "
                 f"{r['same_result_as_vm']}; load {r['load_average'][0]:.1f}")
-        s = bench_startup(max(repeats, 3), cache / "startup",
-                          result["complex_fig5_inprocess"]["compiled_dop853"]["tol"])
+        s = bench_startup(max(repeats, 3), cache / "startup")
         result["startup"] = s
         for k in STARTUP_KEYS:
             result[k] = s[k]
@@ -406,10 +412,10 @@ def run_fig5_and_startup(repeats: int, cache: Path) -> dict:
             f"{s['complex_fig5_whole_process_over_import_floor']:.2f} (CPU "
             f"{s['complex_fig5_whole_process_over_import_floor_cpu']:.2f}); start-up "
             f"(--t-final 1) / floor {s['complex_fig5_startup_over_import_floor']:.2f} (CPU "
-            f"{s['complex_fig5_startup_over_import_floor_cpu']:.2f}); dop853 at "
-            f"{s['dop853_tol']:g} / floor "
-            f"{s['complex_fig5_whole_process_over_import_floor_dop853']:.2f} (CPU "
-            f"{s['complex_fig5_whole_process_over_import_floor_dop853_cpu']:.2f}); load "
+            f"{s['complex_fig5_startup_over_import_floor_cpu']:.2f}); the default ran "
+            f"{s['warm_integrator']}; --solver idas / floor "
+            f"{s['complex_fig5_whole_process_over_import_floor_idas']:.2f} (CPU "
+            f"{s['complex_fig5_whole_process_over_import_floor_idas_cpu']:.2f}); load "
             f"{s['load_average'][0]:.1f}")
         c = bench_command_startup(max(repeats, 3), user_environment(cache / "startup"))
         result["command_startup"] = c

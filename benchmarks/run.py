@@ -258,14 +258,16 @@ def bench_fig5(model_name, tol, repeats):
         model = make_model(model_name, params)
         t_model = time.perf_counter() - t0
         t0 = time.perf_counter()
-        sim.simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=tol, atol=tol)
+        sim.simulate(model, sc.gait, sc.controller, solver="idas",
+                     timepts=timepts, rtol=tol, atol=tol)
         t_cold = time.perf_counter() - t0 + t_model
         setup = ins.setup_wall
         walls, cpus, integ, totals = [], [], [], None
         for _ in range(repeats):
             ins.reset()
             c0, t0 = time.process_time(), time.perf_counter()
-            traj = sim.simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=tol,
+            traj = sim.simulate(model, sc.gait, sc.controller, solver="idas",
+                                timepts=timepts, rtol=tol,
                                 atol=tol)
             walls.append(time.perf_counter() - t0)
             cpus.append(time.process_time() - c0)
@@ -279,7 +281,7 @@ def bench_fig5(model_name, tol, repeats):
     linalg = _linear_algebra_estimate(F, totals)
 
     # reference: IDAS at a tight tolerance
-    ref = sim.simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=1e-11,
+    ref = sim.simulate(model, sc.gait, sc.controller, solver="idas", timepts=timepts, rtol=1e-11,
                        atol=1e-11).cm_position[-1]
 
     err_snake = float(np.max(np.abs(traj.cm_position[-1] - ref)))
@@ -304,14 +306,16 @@ def bench_fig5(model_name, tol, repeats):
     equal = None
     for k in range(0, 5):
         tol_k = tol * 10.0 ** (-k)
-        tr_k = sim.simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=tol_k,
+        tr_k = sim.simulate(model, sc.gait, sc.controller, solver="idas",
+                            timepts=timepts, rtol=tol_k,
                             atol=tol_k)
         e_k = float(np.max(np.abs(tr_k.cm_position[-1] - ref)))
         if e_k <= err_base:
             w_k = []
             for _ in range(max(1, min(repeats, 3))):
                 t0 = time.perf_counter()
-                sim.simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=tol_k,
+                sim.simulate(model, sc.gait, sc.controller, solver="idas",
+                             timepts=timepts, rtol=tol_k,
                              atol=tol_k)
                 w_k.append(time.perf_counter() - t0)
             equal = {"snakeocp_tol": tol_k, "snakeocp_error_m": e_k,
@@ -397,13 +401,15 @@ def _bench_jit(tol, repeats, plain_wall, plain_integ, flag):
         compile_u = time.perf_counter() - t0
         fns["u"] = uj
         t0 = time.perf_counter()
-        traj = sim.simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=tol, atol=tol)
+        traj = sim.simulate(model, sc.gait, sc.controller, solver="idas",
+                            timepts=timepts, rtol=tol, atol=tol)
         compile_dae = time.perf_counter() - t0
         walls, integ = [], []
         for _ in range(repeats):
             ins.reset()
             t0 = time.perf_counter()
-            traj = sim.simulate(model, sc.gait, sc.controller, timepts=timepts, rtol=tol,
+            traj = sim.simulate(model, sc.gait, sc.controller, solver="idas",
+                                timepts=timepts, rtol=tol,
                                 atol=tol)
             walls.append(time.perf_counter() - t0)
             integ.append(ins.totals()[0])

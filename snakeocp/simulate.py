@@ -1,4 +1,9 @@
-"""Closed-loop simulation of either model with IDAS (default), CVODES or DOP853.
+"""Closed-loop simulation of either model with IDAS, CVODES or DOP853.
+
+The default solver ``"auto"`` is the compiled DOP853 where compiled code can run
+(compilation on and a C compiler found), else IDAS; each solver has its own
+default tolerances (:data:`DEFAULT_TOLERANCES`), and the solver and tolerances
+that ran are in the trajectory's ``settings``.
 
 The horizon is split at the switching times of the offset schedule so that no
 step straddles a discontinuity. Each segment ``[t_a, t_b]`` is integrated in
@@ -22,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from .batch import batch_function
-from .compiled import NativeIntegrator
+from .compiled import NativeIntegrator, NativeSolverUnavailable, compiler, enabled
 from .closedloop import (SOLVERS, closed_loop_functions, gait_parameter_matrix,
                          integrator_inputs, segment_integrator)
 from .gaits import Gait, JointPD, gait_parameter_vector
@@ -35,7 +40,32 @@ from .units import trajectory_units
 
 # closed_loop_functions lives in snakeocp.closedloop; re-exported for old callers
 __all__ = ["simulate", "SimulationError", "SimulationInterrupted", "closed_loop_functions",
-           "explain_failure"]
+           "explain_failure", "DEFAULT_TOLERANCES", "SIMULATE_SOLVERS", "resolve_solver"]
+
+#: the solvers :func:`simulate` takes: ``"auto"`` and those of :mod:`snakeocp.closedloop`
+SIMULATE_SOLVERS = ("auto",) + tuple(SOLVERS)
+
+#: ``(rtol, atol)`` each solver runs at when none are given. DOP853's 1e-5 is chosen
+#: for accuracy, not speed: on Fig. 5 and Fig. 6 (both models, 4001 samples), the
+#: largest error of any state at any sample against IDAS at 1e-11 is at most that of
+#: IDAS at 1e-8 (docs/guide.md, "Choosing the solver", has the measured errors).
+DEFAULT_TOLERANCES = {"idas": (1e-8, 1e-8), "cvodes": (1e-8, 1e-8), "dop853": (1e-5, 1e-5)}
+
+
+def resolve_solver(solver: str = "auto") -> str:
+    """The solver that ``solver`` stands for in this process: ``"auto"`` is
+    ``"dop853"`` where compiled code can run (compilation on, a C compiler found),
+    else ``"idas"``; any other name is itself. (Should DOP853's library fail to
+    build, :func:`simulate` still falls back to IDAS.)
+
+    Args:
+        solver: ``"auto"``, ``"idas"``, ``"cvodes"`` or ``"dop853"``.
+    """
+    if solver not in SIMULATE_SOLVERS:
+        raise ValueError(f"solver must be one of {SIMULATE_SOLVERS}, got {solver!r}")
+    if solver != "auto":
+        return solver
+    return "dop853" if enabled() and compiler() is not None else "idas"
 
 
 class SimulationError(SolveFailure):
@@ -124,8 +154,8 @@ def _validate_timepts(timepts) -> np.ndarray:
 
 
 def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
-             timepts, x0=None, params=None, solver: str = "idas", rtol: float = 1e-8,
-             atol: float = 1e-8, max_steps: int = 200000,
+             timepts, x0=None, params=None, solver: str = "auto", rtol: float | None = None,
+             atol: float | None = None, max_steps: int = 200000,
              progress: Callable[[float, float], None] | None = None,
              raise_on_failure: bool = RAISE_ON_FAILURE) -> Trajectory:
     """Simulate ``model`` following ``gait`` under ``controller`` on ``timepts``.
@@ -140,7 +170,10 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
         x0: initial state (default zero, as in the paper).
         params: model coefficients: None (the model's preset), a params dataclass
             or a vector in ``model.param_names`` order.
-        solver: ``"idas"`` (default; the DAE), ``"cvodes"`` (the explicit ODE) or
+        solver: ``"auto"`` (default): ``"dop853"`` where compiled code can run,
+            else ``"idas"`` (:func:`resolve_solver`; on CasADi's virtual machine,
+            ``--no-compile`` or without a C compiler exactly IDAS at 1e-8);
+            ``"idas"`` (the DAE), ``"cvodes"`` (the explicit ODE) or
             ``"dop853"``: the explicit ODE and an explicit Runge-Kutta pair of
             orders 8 and 5(3) with dense output, both compiled C and run without
             CasADi (:mod:`snakeocp.compiled.native`); 3-6x faster than compiled
@@ -148,7 +181,10 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
             (steps are taken on the error of the states, not of an index-1
             DAE). It needs a C compiler and compilation on (a ValueError,
             :class:`~snakeocp.compiled.NativeSolverUnavailable`, says why not).
-        rtol, atol: integrator tolerances (rtol in (0, 1), atol in [1e-20, 1)).
+        rtol, atol: integrator tolerances (rtol in (0, 1), atol in [1e-20, 1));
+            None: the solver's own (:data:`DEFAULT_TOLERANCES`: 1e-8 for IDAS and
+            CVODES, 1e-5 for DOP853, as accurate on the paper's runs). Given, they
+            apply to whichever solver runs.
         max_steps: most integrator steps per output interval (>= 1).
         progress: called as ``progress(t_reached, t_final)`` after each segment.
         raise_on_failure: when the integrator fails, raise :class:`SimulationError`
@@ -182,10 +218,10 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
     if not np.all(np.isfinite(x)):
         raise ValueError("x0 must be finite")
 
-    run = _Run(model, controller, solver, rtol, atol, max_steps, p)
+    run = _Run(model, controller, solver, (rtol, atol), max_steps, p)
     t_out, x_out, stats, status, message = run.integrate(gait, t_all, x, progress)
     traj = _make_trajectory(model, gait, controller, t_out, x_out, p, stats, status,
-                            message, dict(solver=solver, rtol=rtol, atol=atol))
+                            message, dict(solver=run.solver, rtol=run.rtol, atol=run.atol))
     if status is Status.INTERRUPTED:
         raise SimulationInterrupted(message, traj)
     return check_result(traj, raise_on_failure, SimulationError)
@@ -205,9 +241,11 @@ def _check_arguments(model, gait, controller, solver, rtol, atol, max_steps,
             hint = (" (build one with snakeocp.make_model)" if name == "model" else "")
             raise TypeError(f"{name} must be a {kind.__name__}, got "
                             f"{type(value).__name__} {value!r}{hint}")
-    if solver not in SOLVERS:
-        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    if solver not in SIMULATE_SOLVERS:
+        raise ValueError(f"solver must be one of {SIMULATE_SOLVERS}, got {solver!r}")
     for name, tol, low in (("rtol", rtol, 0.0), ("atol", atol, MIN_ATOL)):
+        if tol is None:                 # the solver's own
+            continue
         if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)):
             raise TypeError(f"{name} must be a number, got {tol!r}")
         inside = (0 < tol < 1) if low == 0 else (low <= tol < 1)
@@ -233,9 +271,31 @@ class _Run:
     far are kept without integrating anything again.
     """
 
-    def __init__(self, model, controller, solver, rtol, atol, max_steps, p):
-        self.model, self.controller, self.solver = model, controller, solver
-        self.rtol, self.atol, self.max_steps, self.p = rtol, atol, max_steps, p
+    def __init__(self, model, controller, solver, tolerances, max_steps, p):
+        self.model, self.controller, self.max_steps, self.p = model, controller, max_steps, p
+        self.auto, self.tolerances = solver == "auto", tolerances
+        self.use(resolve_solver(solver))
+
+    def use(self, solver: str) -> None:
+        """Run ``solver``, at the tolerances given or else at its own."""
+        self.solver = solver
+        own = DEFAULT_TOLERANCES[solver]
+        self.rtol, self.atol = (own[i] if tol is None else tol
+                                for i, tol in enumerate(self.tolerances))
+
+    def integrator(self, grid, first: bool):
+        """The segment integrator on ``grid``; "auto" falls back to IDAS when
+        DOP853's library cannot be built (only before the first segment)."""
+        def build():
+            return segment_integrator(self.model, self.controller.kind, self.solver, grid,
+                                      self.rtol, self.atol, self.max_steps)
+        try:
+            return build()
+        except NativeSolverUnavailable:
+            if not (self.auto and first and self.solver == "dop853"):
+                raise
+        self.use("idas")
+        return build()
 
     def integrate(self, gait, t_all, x, progress):
         """Returns ``(t, x, stats, status, message)``; ``message`` is empty on success."""
@@ -272,8 +332,7 @@ class _Run:
         grid = tuple(np.round((pts - ta) / (tb - ta), 12))
         keep = np.ones(pts.size, dtype=bool)    # the points inside are output times,
         keep[-1] = bool(np.any(t_all == tb))    # the segment end may not be one
-        F = segment_integrator(model, controller.kind, self.solver, grid, self.rtol,
-                               self.atol, self.max_steps)
+        F = self.integrator(grid, first=stats["segments"] == 0)
         args = integrator_inputs(model, controller, self.solver, x, g, self.p, ta, tb - ta)
         xs, error, run_stats = _evaluate_into(F, args, model.n_x, len(pts))
         reached = len(xs)

@@ -263,7 +263,7 @@ def test_compiled_integrator_is_bit_identical_to_the_vm_and_loads_from_the_cache
     def run():
         compiled.REPORTS.clear()
         model = make_model("control-oriented", paper_params("control-oriented", 4))
-        tr = simulate(model, gait, JointPD(), timepts=t, rtol=1e-8, atol=1e-8)
+        tr = simulate(model, gait, JointPD(), solver="idas", timepts=t, rtol=1e-8, atol=1e-8)
         return tr, {r.action for r in compiled.REPORTS if r.name.endswith("_acceleration")}
 
     compiled.set_enabled(False)

@@ -155,7 +155,7 @@ def test_closed_loop_agrees_with_idas_at_tight_tolerance(cache, name, kind):
     t = np.linspace(0, 3, 61)
     pd = JointPD(kind=kind) if kind == "acceleration" else JointPD(kp=20.0, kd=5.0,
                                                                    kind="torque")
-    ref = simulate(model, gait, pd, timepts=t, rtol=1e-11, atol=1e-11)
+    ref = simulate(model, gait, pd, solver="idas", timepts=t, rtol=1e-11, atol=1e-11)
     tr = simulate(model, gait, pd, timepts=t, rtol=1e-10, atol=1e-10, solver="dop853")
     assert tr.status is Status.SUCCESS and tr.solver_stats["segments"] == 3
     assert tr.settings["solver"] == "dop853"

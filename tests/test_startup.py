@@ -45,7 +45,7 @@ def test_one_compiled_dae_serves_every_grid(tmp_path, monkeypatch):
     def run():
         compiled.REPORTS.clear()
         model = make_model("control-oriented", paper_params("control-oriented", 4))
-        tr = simulate(model, gait, JointPD(), timepts=t, rtol=1e-8, atol=1e-8)
+        tr = simulate(model, gait, JointPD(), solver="idas", timepts=t, rtol=1e-8, atol=1e-8)
         return tr, [r.action for r in compiled.REPORTS if r.name.endswith("_acceleration")]
 
     try:
@@ -131,7 +131,7 @@ def test_a_model_read_from_the_cache_defers_what_a_simulation_does_not_use(tmp_p
         built = make_model("complex", params)            # builds and stores the graph
         again = make_model("complex", params)            # reads it back
         simulate(again, Gait("lateral", 0.3, 2.0, 0.5), JointPD(),
-                 timepts=np.linspace(0.0, 0.5, 6))
+                 solver="idas", timepts=np.linspace(0.0, 0.5, 6))
         assert set(again._deferred) == set(LAZY_FUNCTIONS)
         rng = np.random.default_rng(2)
         for name in LAZY_FUNCTIONS:
@@ -209,14 +209,14 @@ def test_trajectory_functions_are_keyed_by_the_stored_graph(tmp_path, monkeypatc
     try:
         compiled.set_enabled(False)
         vm_model = make_model("complex", paper_params("complex", 3))
-        vm = simulate(vm_model, gait, JointPD(), timepts=t)
+        vm = simulate(vm_model, gait, JointPD(), solver="idas", timepts=t)
         compiled.set_enabled(True)
         simulate(make_model("complex", paper_params("complex", 3)), gait, JointPD(),
-                 timepts=t)                              # the first run
+                 solver="idas", timepts=t)                              # the first run
         model = make_model("complex", paper_params("complex", 3))
         other = make_model("complex", paper_params("complex", 4))
         monkeypatch.setattr(ca.Function, "serialize", spy)
-        run = simulate(model, gait, JointPD(), timepts=t)
+        run = simulate(model, gait, JointPD(), solver="idas", timepts=t)
     finally:
         compiled.set_enabled(None)
     assert "actuator" not in serialised, serialised

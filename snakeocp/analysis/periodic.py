@@ -344,8 +344,8 @@ class PeriodicOrbit:
         """
         model = self.model_object
         traj = simulate(model, self.gait, self.controller,
-                        timepts=self.period * np.arange(periods + 1), x0=self.initial_state,
-                        params=self.params, rtol=rtol, atol=atol)
+                        solver="idas", timepts=self.period * np.arange(periods + 1),
+                        x0=self.initial_state, params=self.params, rtol=rtol, atol=atol)
         return np.array([_numeric(model.reduce(ca.DM(x))[0]) for x in traj.x])
 
 
@@ -430,7 +430,8 @@ def find_periodic_orbit(model: Model, gait: Gait, controller: JointPD | None = N
         if newton.status is Status.INTERRUPTED:
             raise SolveInterrupted(newton.message, orbit)
         return check_result(orbit, raise_on_failure, ShootingError)
-    traj = simulate(model, gait, controller, timepts=np.linspace(0.0, gait.period, samples + 1),
+    traj = simulate(model, gait, controller, solver="idas",
+                    timepts=np.linspace(0.0, gait.period, samples + 1),
                     x0=x0, params=p, rtol=integrator_tol, atol=integrator_tol)
     return PeriodicOrbit(
         **common, reduced_state=newton.r, initial_state=x0, monodromy=J,

@@ -325,7 +325,8 @@ def turning_study(model: Model, *, pattern: str = "lateral", amplitude: float,
     t0 = math.ceil(settle / T) * T
     t1 = t0 + n_per * T
     ts = np.linspace(0.0, t1, int(round(t1 / T)) * 40 + 1)
-    traj = simulate(model, g, controller, timepts=ts, params=params, rtol=1e-8, atol=1e-8)
+    traj = simulate(model, g, controller, solver="idas", timepts=ts, params=params, rtol=1e-8,
+                    atol=1e-8)
     m = traj.t >= t0 - 1e-9
     h = np.unwrap(traj.heading[m])
     # heading change over whole periods: exact for a periodic oscillation on a drift

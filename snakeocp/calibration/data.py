@@ -431,8 +431,9 @@ def generate_data(specs, *, n_links: int = 10, samples_per_period: int = 16,
     try:
         for i, spec in enumerate(specs):
             gait = spec.gait(joint_amplitude(spec.amplitude, spec.pattern, k))
-            tr = simulate(model, gait, spec.controller, timepts=spec.timepts(samples_per_period),
-                          params=params, rtol=rtol, atol=atol)
+            tr = simulate(model, gait, spec.controller, solver="idas",
+                          timepts=spec.timepts(samples_per_period), params=params,
+                          rtol=rtol, atol=atol)
             runs.append(GaitRun(spec, tr.t, tr.cm_position, tr.cm_velocity, tr.heading,
                                 tr.forward_velocity))
             if progress is not None:

@@ -55,7 +55,7 @@ def simulate_run(run: GaitRun, coefficients: dict, amplitude_map, n_links: int,
     model = cached_model("control-oriented", n_links)
     a = joint_amplitude(run.spec.amplitude, run.spec.pattern, amplitude_map, exponent)
     return simulate(model, run.spec.gait(a), run.spec.controller,
-                    timepts=run.t, params=params, rtol=rtol, atol=atol)
+                    solver="idas", timepts=run.t, params=params, rtol=rtol, atol=atol)
 
 
 def run_errors(run: GaitRun, traj, samples_per_period: int) -> dict:

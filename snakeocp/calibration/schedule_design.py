@@ -217,9 +217,10 @@ def run_gait(model, spec: RunSpec, params, multiplier, turn_drag: float = 0.0) -
     pd = JointPD(ENVELOPE_FIXED["kp"], ENVELOPE_FIXED["kd"], "acceleration")
     if turn_drag:
         tr = simulate_scheduled(model, spec.gait(multiplier), pd, timepts=spec.timepts(),
-                                params=params, turn_drag=turn_drag)
+                                params=params, turn_drag=turn_drag, solver="idas")
     else:
-        tr = simulate(model, spec.gait(multiplier), pd, timepts=spec.timepts(), params=params)
+        tr = simulate(model, spec.gait(multiplier), pd, solver="idas", timepts=spec.timepts(),
+                      params=params)
     return Reference(spec, tr.t, np.unwrap(tr.heading), tr.forward_velocity,
                      tr.joint_coordinates, tr.power)
 

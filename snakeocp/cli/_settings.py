@@ -145,7 +145,7 @@ def write_settings(ns, resolved: dict, argv=None) -> list[Path]:
     """
     settings = dict(resolved["settings"])
     for key, value in getattr(ns, "resolved_settings", {}).items():   # decided at run time
-        if settings.get(key) is None or settings.get(key) == []:
+        if settings.get(key) is None or settings.get(key) in ([], "auto"):   # auto: what ran
             settings[key] = tomlable(value)
     text = settings_toml(ns.command, settings, argv)
     config = Path(resolved["config"]) if resolved.get("config") else None

@@ -9,7 +9,7 @@ from ..params import MODEL_NAMES
 from ._common import (Progress, add_json_flag, check_validity, emit_json, info,
                       record_resolved, warn)
 from ._output import Output, atomic_write, partial_path
-from .simulate import add_gait_arguments, resolve_run
+from .simulate import add_gait_arguments, integrator_options, record_integrator, resolve_run
 
 #: gait options whose unit depends on the model (rad or m): not allowed with --both
 _MODEL_UNIT_OPTIONS = ("alpha", "alpha_deg", "offset")
@@ -85,9 +85,11 @@ def _simulate(args, model_name, path=None):
         from ..calibration.scheduled_run import simulate_scheduled as simulate
 
         extra = {"turn_drag": turn_drag}
-    traj = simulate(model, gait, ctrl, timepts=timepts, params=params, solver=args.solver,
-                    rtol=args.rtol, atol=args.atol, progress=prog, raise_on_failure=False,
+    traj = simulate(model, gait, ctrl, timepts=timepts, params=params,
+                    **integrator_options(args), progress=prog, raise_on_failure=False,
                     **extra)
+    if not args.both:
+        record_integrator(args, traj)
     if not traj.success:
         warn(f"{traj.message}; animating what was computed")
     check_validity(model, traj, scheduled=getattr(args, "schedule_details", None) is not None)

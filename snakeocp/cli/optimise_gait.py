@@ -112,7 +112,7 @@ def paper_gait_power(model, pattern, controller, power="signed") -> float:
                 PAPER_AMPLITUDE[model.name], omega, beta)
     period = 2 * math.pi / omega
     t = np.linspace(0.0, _PAPER_PERIODS * period, 100 * _PAPER_PERIODS + 1)
-    traj = simulate(model, gait, controller, timepts=t)
+    traj = simulate(model, gait, controller, solver="idas", timepts=t)
     window = ((_PAPER_PERIODS - _PAPER_MEAN_PERIODS) * period, _PAPER_PERIODS * period)
     return traj.mean_power(window, absolute=(power == "absolute"))
 

@@ -9,7 +9,7 @@ from ..gaits import Gait, JointPD, OffsetSchedule
 from ..models import make_model
 from ..reports import trajectory_summary
 from ..scenarios import DEFAULT_AMPLITUDE, SCENARIOS, paper_scenario, sample_times
-from ..simulate import SimulationInterrupted, simulate
+from ..simulate import SIMULATE_SOLVERS, SimulationInterrupted, simulate
 from ._common import (Progress, add_json_flag, check_validity, emit_json, info, joint_value,
                       model_params)
 from ._output import Output, atomic_write, partial_path
@@ -57,13 +57,18 @@ def add_gait_arguments(p) -> None:
                    help="PD on commanded joint accelerations (eq. 41, default) or on torques")
     p.add_argument("--t-final", type=float, help="horizon [s]")
     p.add_argument("--dt", type=float, help="output sample spacing [s] (default 0.05)")
-    p.add_argument("--solver", choices=["idas", "cvodes", "dop853"], default="idas",
-                   help="idas: the DAE (default); cvodes: the explicit ODE; dop853: the "
-                        "explicit ODE with an 8th-order Runge-Kutta integrator, both "
-                        "compiled C (needs a C compiler; 3-6x faster than idas at equal "
-                        "accuracy, and more accurate at the same --rtol)")
-    p.add_argument("--rtol", type=float, default=1e-8)
-    p.add_argument("--atol", type=float, default=1e-8)
+    p.add_argument("--solver", choices=SIMULATE_SOLVERS, default=None,
+                   help="auto (default): dop853 where compiled code can run, else idas "
+                        "(--no-compile, no C compiler); idas: the DAE; cvodes: the "
+                        "explicit ODE; dop853: the explicit ODE with an 8th-order "
+                        "Runge-Kutta integrator, both compiled C (needs a C compiler; "
+                        "3-6x faster than idas at equal accuracy, and more accurate at "
+                        "the same --rtol)")
+    p.add_argument("--rtol", type=float, default=None,
+                   help="relative tolerance (default: the solver's own, 1e-8 for "
+                        "idas and cvodes, 1e-5 for dop853: as accurate on the paper's runs)")
+    p.add_argument("--atol", type=float, default=None,
+                   help="absolute tolerance (default: the solver's own, as --rtol)")
     p.add_argument("--quadratic-drag", action="store_true",
                    help="complex model: add [1]'s quadratic drag")
     p.add_argument("--current", type=float, nargs=2, metavar=("VX", "VY"),
@@ -170,6 +175,30 @@ def _record_resolved(args, gait, ctrl, n, tf, dt, scheduled: bool) -> None:
     args.resolved_settings = {**getattr(args, "resolved_settings", {}), **rec}
 
 
+def integrator_options(args) -> dict:
+    """``solver``, ``rtol`` and ``atol`` for :func:`snakeocp.simulate.simulate` from the
+    options of :func:`add_gait_arguments` (None, left unset: "auto", the solver's own).
+
+    Args:
+        args: the parsed arguments.
+    """
+    return {"solver": args.solver or "auto", "rtol": args.rtol, "atol": args.atol}
+
+
+def record_integrator(args, traj) -> dict:
+    """The solver and tolerances that ran (``traj.settings``), recorded for the
+    settings file (an ``auto`` left unset is written as the solver it chose, so a
+    rerun with ``--config`` integrates alike); returns ``{solver, rtol, atol}``.
+
+    Args:
+        args: the parsed arguments (``resolved_settings`` is updated).
+        traj: the trajectory the run returned.
+    """
+    ran = {k: traj.settings[k] for k in ("solver", "rtol", "atol")}
+    args.resolved_settings = {**getattr(args, "resolved_settings", {}), **ran}
+    return ran
+
+
 def _memory_bytes() -> float:
     try:
         return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
@@ -238,15 +267,16 @@ def run(args) -> int:
             from ..calibration.scheduled_run import simulate_scheduled
 
             traj = simulate_scheduled(model, gait, ctrl, timepts=timepts, params=params,
-                                      turn_drag=turn_drag, solver=args.solver, rtol=args.rtol,
-                                      atol=args.atol, progress=prog, raise_on_failure=False)
+                                      turn_drag=turn_drag, **integrator_options(args),
+                                      progress=prog, raise_on_failure=False)
         else:
             traj = simulate(model, gait, ctrl, timepts=timepts, params=params,
-                            solver=args.solver, rtol=args.rtol, atol=args.atol, progress=prog,
+                            **integrator_options(args), progress=prog,
                             raise_on_failure=False)
     except SimulationInterrupted as err:
         _save_partial(err.trajectory, args.out)
         raise
+    integrator = record_integrator(args, traj)
     if not traj.success:
         return _report_failure(traj, args)
     check_validity(model, traj, scheduled=getattr(args, "schedule_details", None) is not None)
@@ -258,13 +288,15 @@ def run(args) -> int:
     if details is not None:       # the power in the complex model's watts, by the schedule
         summary["schedule"] = {**details, "mean_power_complex_w":
                                details["power_factor"] * summary["mean_power"]}
+    summary["integrator"] = integrator
     if args.out:
         summary["output_file"] = str(write_trajectory(traj, args.out))
         info(f"wrote {args.out}")
     if args.json:
         emit_json(summary)
     else:
-        info(f"{model.name}: final position ({summary['final_position'][0]:.4f}, "
+        info(f"{model.name} ({integrator['solver']}, rtol {integrator['rtol']:g}, atol "
+             f"{integrator['atol']:g}): final position ({summary['final_position'][0]:.4f}, "
              f"{summary['final_position'][1]:.4f}) m, heading "
              f"{summary['final_heading_deg']:.2f} deg, mean forward velocity "
              f"{summary['mean_forward_velocity']:.5f} m/s over {summary['velocity_window']} s")
@@ -312,5 +344,6 @@ def _report_failure(traj, args) -> int:
         emit_json({"status": str(traj.status), "message": traj.message,
                    "samples": int(len(traj.t)),
                    "t_reached": float(traj.t[-1]) if len(traj.t) else None,
-                   "partial_file": str(path) if path else None})
+                   "partial_file": str(path) if path else None,
+                   "integrator": {k: traj.settings[k] for k in ("solver", "rtol", "atol")}})
     return 1

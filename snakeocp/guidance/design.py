@@ -65,7 +65,7 @@ def gait_speed(model: Model, gait: Gait, controller: JointPD | None = None,
     straight = Gait(gait.pattern, gait.amplitude, gait.frequency, gait.phase_shift)
     T = straight.period
     traj = simulate(model, straight, controller or JointPD(), params=p,
-                    timepts=np.linspace(0.0, 30 * T, 30 * 40 + 1))
+                    solver="idas", timepts=np.linspace(0.0, 30 * T, 30 * 40 + 1))
     return float(traj.mean_forward_velocity((20 * T, 30 * T)))
 
 

@@ -98,7 +98,7 @@ def turning_response(model: Model, gait: Gait, controller: JointPD | None = None
     turning = Gait(gait.pattern, gait.amplitude, gait.frequency, gait.phase_shift, joint_offset)
     T = gait.period
     traj = simulate(model, turning, controller or JointPD(), params=params,
-                    timepts=np.linspace(0.0, (m + 1) * T, (m + 1) * n + 1))
+                    solver="idas", timepts=np.linspace(0.0, (m + 1) * T, (m + 1) * n + 1))
     chord = traj.cm_position[-1] - traj.cm_position[m * n]
     window = traj.heading[m * n:]
     if not abs(window[-1] - window[0]) < math.pi / 2:

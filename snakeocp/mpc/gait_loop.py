@@ -75,7 +75,7 @@ def _plant_run(plant: Model, theta, x, phase: float, duration: float, samples: i
     g = gait_of([theta[0] * k, theta[1], theta[2], theta[3] * k])
     t_a = phase / theta[1]
     traj = simulate(plant, g, settings.controller, x0=x, params=pp, raise_on_failure=False,
-                    timepts=t_a + np.linspace(0.0, duration, samples + 1))
+                    solver="idas", timepts=t_a + np.linspace(0.0, duration, samples + 1))
     return replace(traj, t=traj.t - t_a)
 
 

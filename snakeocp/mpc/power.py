@@ -63,7 +63,7 @@ def power_map(plant: Model, predictor: Model, gait: Gait, params=None,
              gait.frequency, gait.phase_shift)
     T = gait.period
     traj = simulate(plant, g, JointPD(), params=plant.params_vector(params),
-                    timepts=np.linspace(0.0, periods * T, periods * 40 + 1))
+                    solver="idas", timepts=np.linspace(0.0, periods * T, periods * 40 + 1))
     window = (periods * T / 2, periods * T)
     mean_p = traj.mean_power(window)
     speed2 = np.sum((k * traj.joint_velocities) ** 2, axis=1)

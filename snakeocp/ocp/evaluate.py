@@ -62,7 +62,7 @@ def steady_state_metrics(problem: GaitProblem, gait: Gait, *, settle_time: float
     periods = max(min_periods, math.ceil(settle_time / T) + 1)
     k = samples_per_period
     timepts = np.linspace(0.0, periods * T, periods * k + 1)
-    traj = simulate(problem.model, gait, problem.controller, timepts=timepts,
+    traj = simulate(problem.model, gait, problem.controller, solver="idas", timepts=timepts,
                     params=problem.params_vector, rtol=1e-8, atol=1e-8,
                     raise_on_failure=False)
     if not traj.success:

@@ -119,7 +119,7 @@ def resimulate(sol: GaitSolution, samples_per_interval: int = 20) -> Resimulatio
     K, T, m = tr.intervals, sol.period, samples_per_interval
     if problem.parametric:
         traj = simulate(model, sol.gait, problem.controller,
-                        timepts=np.linspace(0.0, T, K * m + 1), x0=sol.initial_state,
+                        solver="idas", timepts=np.linspace(0.0, T, K * m + 1), x0=sol.initial_state,
                         params=sol.params_vector, rtol=1e-10, atol=1e-10,
                         raise_on_failure=False)
     else:

@@ -63,7 +63,8 @@ def periodic_warm_start(problem: GaitProblem, gait: Gait, periods: int = 12,
     T = gait.period
     k = samples_per_period
     timepts = np.linspace(0.0, periods * T, periods * k + 1)
-    traj = simulate(problem.model, gait, _warm_controller(problem), timepts=timepts,
+    traj = simulate(problem.model, gait, _warm_controller(problem), solver="idas",
+                    timepts=timepts,
                     params=problem.params_vector if params is None else params,
                     rtol=1e-8, atol=1e-8)
     X = traj.x[-(k + 1):]
