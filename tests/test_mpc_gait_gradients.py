@@ -120,6 +120,14 @@ def test_the_excitation_is_bounded_in_step_and_in_power():
     assert _power_change(m) <= dP * (1 + 1e-9)
 
 
+def test_a_flat_history_without_ridge_still_fits():
+    """Every point on one gait and no ridge: the normal matrix is singular; the fit
+    is the least-norm one (zero gradients) instead of an error."""
+    g_v, g_P = _history([np.zeros(4)] * 5).fit(THETA, (G_V, G_P), 0.0)
+    np.testing.assert_array_equal(g_v, 0.0)
+    np.testing.assert_array_equal(g_P, 0.0)
+
+
 def test_history_and_settings_are_checked():
     with pytest.raises(ValueError, match="at least 5"):
         GaitHistory(4, SCALE)

@@ -105,7 +105,11 @@ class GaitHistory:
             y = np.array([p[col] for p in self.points])
             g = np.zeros(4)                               # the offset's: zero (FITTED)
             h0 = np.asarray(prior, dtype=float)[:f] * self.scale[:f]
-            h = np.linalg.solve(A, Zc.T @ (y - y.mean()) + regularisation * n * h0)
+            b = Zc.T @ (y - y.mean()) + regularisation * n * h0
+            try:
+                h = np.linalg.solve(A, b)
+            except np.linalg.LinAlgError:              # no ridge and a flat history
+                h = np.linalg.lstsq(A, b, rcond=None)[0]
             g[:f] = h / self.scale[:f]
             out.append(g)
         return tuple(out)

@@ -27,8 +27,10 @@ adaptation)::
 with ``d = theta - theta_k``, ``vhat`` the predicted mean forward velocity over
 the horizon, ``Phat`` the predicted mean squared joint speed, ``(v_m, P_m)`` the
 plant's measured period means (its watts), ``(g_v, g_P)`` the plant's gradients
-at ``theta_k`` and ``r = measured / predicted`` at ``theta_k``: value and gradient
-are the plant's, the curvature is the predictor's (scaled). At a fixed point the
+at ``theta_k`` (fitted on its measured history, :mod:`snakeocp.mpc.gait_gradients`,
+or the oracle's plant-model differences; ``plant_gradients``) and
+``r = measured / predicted`` at ``theta_k``: value and gradient are the plant's,
+the curvature is the predictor's (scaled). At a fixed point the
 plant's power is the budget and the plant's gradients satisfy its KKT conditions.
 A proximal term ``rho |d / sigma|^2`` and a trust region ``|d_i| <= delta
 sigma_i`` keep each step small (the predictor's curvature in ``alpha`` is convex).
@@ -69,7 +71,10 @@ class GaitMpcSettings:
 
     Attributes:
         interval: how often the gait is re-planned [s] (the plant's period means
-            are measured over the last gait period before each update).
+            are measured over the last gait period before each update; with
+            ``plant_gradients = "measured"`` an update without a settled
+            measurement holds the gait, so the gait changes at most every 1.9
+            gait periods, rounded up to whole intervals).
         horizon: the prediction horizon [s].
         step: the RK4 step of the body states [s].
         power_budget: the mean power budget [W of the plant].
