@@ -98,7 +98,13 @@ def solver_options(settings: MpcSettings, tr: Transcription) -> tuple[str, dict]
     else:       # hpipm: the stages of the transcription, as fatrop reads them
         qp_opts.update(N=K, nx=[nz] * (K + 1), nu=[na] * K + [0],
                        ng=[nz] + [1] * m + [0] * (K - 1 - m) + [n_term],
-                       hpipm={"iter_max": 30, "warm_start": 1, "mode": "speed"})
+                       # mu0 = 0.1 (the mode's default is 10) and residuals to 1e-6
+                       # (1e-8): 9 -> 7 interior-point iterations in the median
+                       # step and no step at iter_max; the closed loop's
+                       # convergence time and power unchanged (docs/mpc.md)
+                       hpipm={"iter_max": 30, "warm_start": 1, "mode": "speed",
+                              "mu0": 0.1, "res_g_max": 1e-6, "res_b_max": 1e-6,
+                              "res_d_max": 1e-6, "res_m_max": 1e-6})
     return "sqpmethod", {"max_iter": 1, "qpsol": settings.qp_solver,
                          "qpsol_options": qp_opts,
                          "convexify_strategy": "regularize", "convexify_margin": 1e-6,
