@@ -205,6 +205,8 @@ class _Loop:
         self.estimate = state_map(plant, predictor)
         self.to_plant = command_map(plant, predictor)
         self.F = plant_step_integrator(plant, settings.dt, samples)
+        # the torques at a sample's points, built once (not per step)
+        self.torque_map = plant.computed_torque.map(samples + 1)
         lay = self.lay = tr.layout
         P = self.P = np.zeros(lay["size"].stop)
         P[lay["p"]] = pq
@@ -229,11 +231,11 @@ class _Loop:
         self.spent: list[float] = []
 
     def _adapt_power_map(self, X, ubar) -> None:
-        """Re-fit ``c`` from the plant's power and joint speeds of the last period."""
+        """Re-fit ``c`` from the plant's power and joint speeds of the last period
+        (``X``: the sample's ``samples + 1`` plant states, its start included)."""
         s = self.settings
         S, nq = self.plant.joint_selector, self.plant.n_q
-        _, U = self.plant.computed_torque.map(X.shape[0])(X.T, np.tile(ubar[:, None],
-                                                                        X.shape[0]), self.pp)
+        _, U = self.torque_map(X.T, np.tile(ubar[:, None], X.shape[0]), self.pp)
         qd = X[:, nq:] @ S.T
         power = float(np.mean(np.sum(np.array(U).T * qd, axis=1)))
         speed2 = float(np.mean(np.sum((self.k * qd) ** 2, axis=1)))
