@@ -9,8 +9,10 @@ one temporary cache folder, so each side runs as a user runs it:
 
 * ``sweep``: a complex-model sweep (N = 10, a grid of alpha, omega, beta, 5
   periods per gait, 20 samples per period) on one worker; simulated seconds
-  per wall second around ``run_sweep``, with ``SNAKEOCP_NO_COMPILE=1`` and
-  compiled (cache warm: a first compiled process has compiled the DAE);
+  per wall second around ``run_sweep``, with ``SNAKEOCP_NO_COMPILE=1`` (IDAS
+  on the full loop) and compiled (the body states of the reduced closed loop on
+  DOP853, ``snakeocp.sweeps.reduced``; cache warm: a first compiled process has
+  compiled the body loop's ODE and sample map);
 * ``floquet``: ``find_periodic_orbit`` (Newton shooting, IDAS at tolerance
   1e-11) at the Fig. 5 gait without offsets, both models, the second call in
   the process (model and period map built or loaded by the first). The

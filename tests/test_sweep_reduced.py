@@ -129,6 +129,25 @@ def test_a_failure_is_a_record_in_words(cache, monkeypatch):
     assert "took more than max_steps = 1 steps" in out["reason"], out["reason"]
 
 
+def test_ctrl_c_stops_the_sweep(cache, monkeypatch):
+    """An interrupted integration raises (a KeyboardInterrupt), as today's path
+    does, instead of becoming a failed record."""
+
+    class Interrupted:
+        n_x = 6
+
+        def run(self, x0, p):
+            return np.zeros((3, 6)), RuntimeError("dop853 interrupted"), {}
+
+    monkeypatch.setattr(reduced_evaluator, "_integrator", lambda *args: Interrupted())
+    compiled.set_enabled(True)
+    try:
+        with pytest.raises(KeyboardInterrupt, match="interrupted by the user at t = 0.45 s"):
+            evaluate_point(_spec(CENTRE, 1e-6).settings(0))
+    finally:
+        compiled.set_enabled(None)
+
+
 def _table(rows) -> str:
     lines = ["| quantity | reduced, largest error | IDAS 1e-6, largest error | "
              "points where reduced <= IDAS |", "|---|---|---|---|"]

@@ -35,6 +35,7 @@ from .. import compiled
 from ..closedloop import body_loop, pd_joint_motion
 from ..gaits import N_GAIT_PARAMS, Gait, JointPD, gait_parameter_vector
 from ..models.base import Model
+from ..simulate import SimulationInterrupted
 from ..trajectory import Trajectory
 
 __all__ = ["applies", "BodySamples", "simulate_body"]
@@ -148,6 +149,9 @@ def simulate_body(model: Model, gait: Gait, controller: JointPD, params, t_end: 
         t_end: the end time [s].
         n_samples: the number of sample intervals.
         rtol, atol: DOP853's tolerances.
+
+    Raises:
+        SimulationInterrupted: Ctrl-C arrived during the integration.
     """
     segments = gait.offset.segments(0.0, t_end)
     if len(segments) != 1:
@@ -158,6 +162,9 @@ def simulate_body(model: Model, gait: Gait, controller: JointPD, params, t_end: 
     P = np.concatenate([p, g, ref0[0][0], ref0[1][0], [t_end]])
     F = _integrator(model, n_samples, rtol, atol)
     xs, error, _ = F.run(np.zeros(F.n_x), P)
+    if error is not None and "interrupted" in str(error):   # Ctrl-C stops the sweep
+        raise SimulationInterrupted(f"interrupted by the user at t = "
+                                    f"{xs.shape[0] * t_end / n_samples:.6g} s")
     reached = xs.shape[0]
     tau = np.linspace(0.0, 1.0, n_samples + 1)
     S = np.vstack([np.zeros((1, F.n_x)), xs])
