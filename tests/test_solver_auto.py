@@ -151,3 +151,35 @@ def test_auto_falls_back_to_idas_when_the_library_cannot_be_built(tmp_path, monk
         compiled.set_enabled(None)
     assert _ran(tr) == ("idas", 1e-8, 1e-8)
     assert np.array_equal(tr.x, vm.x)
+
+
+@needs_cc
+def test_a_warm_process_neither_builds_nor_serialises_the_ode(compiling, monkeypatch):
+    """DOP853's library of a stored model's closed loop is found by the graph's
+    identity (a record in the cache holds its key's digest and sizes): a later
+    process (the in-process table emptied) builds no DAE or ODE and serialises
+    nothing for it, with the same numbers; a damaged record is made again."""
+    import casadi as ca
+
+    from snakeocp.closedloop import pd
+    from snakeocp.compiled import native
+
+    first = simulate(_model(), GAIT, JointPD(), timepts=T, solver="dop853")
+    records = list(compiling.glob("control_oriented_acceleration_dop853-*.serial"))
+    assert len(records) == 1
+    built, serialised = [], []
+    plain_dae, plain_serialize = pd._segment_dae, ca.Function.serialize
+    monkeypatch.setattr(pd, "_segment_dae", lambda *a: built.append(a) or plain_dae(*a))
+    monkeypatch.setattr(ca.Function, "serialize",
+                        lambda self, *a: serialised.append(self.name()) or
+                        plain_serialize(self, *a))
+    monkeypatch.setattr(native, "_BY_KNOWN", {})
+    again = simulate(_model(), GAIT, JointPD(), timepts=T, solver="dop853")
+    assert built == [] and not any("ode" in s for s in serialised), serialised
+    assert np.array_equal(again.x, first.x)
+    records[0].write_text("not a digest\n")
+    monkeypatch.setattr(native, "_BY_KNOWN", {})
+    remade = simulate(_model(), GAIT, JointPD(), timepts=T, solver="dop853")
+    assert len(built) == 1 and np.array_equal(remade.x, first.x)
+    digest, n_x, n_p = records[0].read_text().split()
+    assert len(digest) == 64 and int(n_x) == _model().n_x

@@ -60,6 +60,7 @@ import numpy as np
 
 from .. import compiled
 from ..gaits import N_GAIT_PARAMS, Gait, JointPD, gait_parameter_vector, symbolic_reference
+from ..models._store import graph_identity
 from ..models.base import Model
 
 __all__ = ["CONTROLLER_KINDS", "SOLVERS", "closed_loop_functions", "closed_loop_jacobians",
@@ -250,16 +251,24 @@ def _new_integrator(model: Model, kind: str, solver: str, grid: tuple[float, ...
                     ) -> ca.Function | compiled.NativeIntegrator:
     # the DAE does not depend on the grid or the tolerances: built once per model
     # (a run split at offset switches asks for one integrator per segment length)
-    dae, solver_opts = model.cached(("segment_dae", kind, solver),
-                                    lambda: _segment_dae(model, kind, solver))
-    name = f"{model.name.replace('-', '_')}_{solver}_{kind}"
+    def dae_of(solver):
+        return model.cached(("segment_dae", kind, solver),
+                            lambda: _segment_dae(model, kind, solver))
+
     if solver == "dop853":
         if differentiable:
             raise ValueError("solver 'dop853' (compiled C) has no derivatives; use 'idas' "
                              "or 'cvodes' for a differentiable integrator")
         name = f"{model.name.replace('-', '_')}_{kind}"     # the library adds _dop853
-        f = model.cached(("segment_ode", kind), lambda: _segment_ode(dae, name))
-        return compiled.ode_integrator(name, f, grid, rtol, atol, max_steps)
+        # built only when its library or the record of its key is missing
+        def ode():
+            return model.cached(("segment_ode", kind),
+                                lambda: _segment_ode(dae_of(solver)[0], name))
+
+        return compiled.ode_integrator(name, ode, grid, rtol, atol, max_steps,
+                                       known_as=graph_identity(model, f"segment_ode {kind}"))
+    dae, solver_opts = dae_of(solver)
+    name = f"{model.name.replace('-', '_')}_{solver}_{kind}"
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, **solver_opts}
     if differentiable:
         return ca.integrator(name, solver, dae, 0.0, list(grid), opts)

@@ -215,6 +215,23 @@ def build_library(src: str, cc: str, flags, folder: Path, lib: Path, meta: Path,
         os.replace(meta_tmp, meta)
 
 
+def write_record(path: Path, text: str) -> None:
+    """Write a small cache record atomically (a read-only cache: skipped, so it is
+    made again next time).
+
+    Args:
+        path: the record's file.
+        text: its contents.
+    """
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
 def fallback(f: ca.Function, reason: str, t0: float) -> ca.Function:
     fallback_notice(reason, f.name(), t0)
     return f

@@ -9,7 +9,7 @@ from pathlib import Path
 import casadi as ca
 
 from ._common import (REPORTS, CompileReport, c_source, cache_dir, cached_library, enabled,
-                      fallback)
+                      fallback, write_record)
 
 __all__ = ["compile_function", "compile_library"]
 
@@ -72,13 +72,7 @@ def _serial_digest(f: ca.Function, known_as: str, folder: Path) -> str:
     except (OSError, UnicodeDecodeError):
         pass
     digest = hashlib.sha256(f.serialize().encode()).hexdigest()
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}")
-        tmp.write_text(digest + "\n")
-        os.replace(tmp, path)
-    except OSError:
-        pass                        # a read-only cache: serialised again next time
+    write_record(path, digest + "\n")      # a read-only cache: serialised again next time
     return digest
 
 

@@ -46,7 +46,8 @@ import casadi as ca
 import numpy as np
 
 from . import dop853_tableau as tab
-from ._common import REPORTS, CompileReport, cached_library, compiler, enabled
+from ._common import (REPORTS, CompileReport, cache_dir, cached_library, compiler, enabled,
+                      write_record)
 
 if TYPE_CHECKING:                       # ctypes is imported when first used (start-up)
     import ctypes
@@ -233,9 +234,11 @@ def _source(f: ca.Function) -> str:
     return cg.dump() + driver
 
 
-#: loaded libraries by path, and the library of each ODE Function asked for
+#: loaded libraries by path, the library of each ODE Function asked for, and of each
+#: ``(name, known_as, cache folder, compiler)`` with the ODE's sizes
 _LIBRARIES: dict[str, ctypes.CDLL] = {}
 _BY_FUNCTION: dict[int, tuple] = {}
+_BY_KNOWN: dict[tuple, tuple] = {}
 
 
 def _library(name: str, f: ca.Function) -> ctypes.CDLL:
@@ -247,32 +250,77 @@ def _library(name: str, f: ca.Function) -> ctypes.CDLL:
     hit = _BY_FUNCTION.get(id(f))
     if hit is not None and hit[0] is f:
         return hit[1]
+    lib = _load(name, f.serialize(), lambda: _source(f))
+    if len(_BY_FUNCTION) >= 32:
+        _BY_FUNCTION.clear()
+    _BY_FUNCTION[id(f)] = (f, lib)
+    return lib
+
+
+def _known_library(name: str, make, known_as: str) -> tuple:
+    """``(library, n_x, n_p)`` of the ODE ``make()`` builds, named ``known_as``; not
+    built when its record (``NAME_dop853-TAG.serial``: digest, sizes) and library are."""
+    why = _unavailable()
+    if why:
+        raise NativeSolverUnavailable(why)
+    folder = cache_dir()
+    where = (name, known_as, str(folder), compiler())    # a process may change either
+    hit = _BY_KNOWN.get(where)
+    if hit is not None:
+        return hit
+    import hashlib
+
+    tag = hashlib.sha256(known_as.encode()).hexdigest()[:32]
+    record = folder / f"{name}_dop853-{tag}.serial"
+    built: list = []
+
+    def ode() -> ca.Function:
+        if not built:
+            built.append(_checked(make()))
+        return built[0]
+
+    try:
+        digest, n_x, n_p = record.read_text().split()
+        sizes = (int(n_x), int(n_p))
+        if len(digest) != 64 or any(c not in "0123456789abcdef" for c in digest):
+            raise ValueError(digest)
+    except (OSError, UnicodeDecodeError, ValueError):
+        f = ode()
+        digest, sizes = hashlib.sha256(f.serialize().encode()).hexdigest(), \
+            (f.nnz_in(1), f.nnz_in(2))
+        write_record(record, f"{digest} {sizes[0]} {sizes[1]}\n")
+    lib = _load(name, f"serialised, sha256 {digest}", lambda: _source(ode()))
+    _BY_KNOWN[where] = (lib, *sizes)
+    return _BY_KNOWN[where]
+
+
+def _load(name: str, key: str, source) -> ctypes.CDLL:
+    """The library of the ODE whose identity ends in ``key`` (its serialisation or its
+    digest), from the cache or built from ``source()``; loaded once per process."""
     t0 = time.perf_counter()
-    identity = f"dop853\n{BETA}\n{_DRIVER}\n{_stages_source()}\n{f.serialize()}"
+    identity = f"dop853\n{BETA}\n{_DRIVER}\n{_stages_source()}\n{key}"
     n_reports = len(REPORTS)
-    path, action = cached_library(f"{name}_dop853", identity, lambda: _source(f),
+    path, action = cached_library(f"{name}_dop853", identity, source,
                                   {"integrator": name, "solver": "dop853"}, None)
     if path is None:
         reasons = [r.reason for r in REPORTS[n_reports:] if r.reason]
         raise NativeSolverUnavailable(
             "solver 'dop853' runs compiled C and its library could not be built"
             + (f" ({reasons[-1]})" if reasons else "") + "; use solver 'idas' or 'cvodes'")
-    key = str(path)
-    if key not in _LIBRARIES:
+    lib_path = str(path)
+    if lib_path not in _LIBRARIES:
         import ctypes
 
-        lib = ctypes.CDLL(key)
+        lib = ctypes.CDLL(lib_path)
         dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
         lib.snake_dop853.argtypes = [dp, dp, dp, dp, ctypes.c_int, dp, dp, ctypes.c_double,
                                      ctypes.c_double, ctypes.c_longlong, ctypes.c_longlong,
                                      ctypes.POINTER(ctypes.c_longlong), ip]
         lib.snake_dop853.restype = ctypes.c_int
-        _LIBRARIES[key] = lib
-    if len(_BY_FUNCTION) >= 32:
-        _BY_FUNCTION.clear()
-    _BY_FUNCTION[id(f)] = (f, _LIBRARIES[key])
-    REPORTS.append(CompileReport(f"{name}_dop853", action, time.perf_counter() - t0, key))
-    return _LIBRARIES[key]
+        _LIBRARIES[lib_path] = lib
+    REPORTS.append(CompileReport(f"{name}_dop853", action, time.perf_counter() - t0,
+                                 lib_path))
+    return _LIBRARIES[lib_path]
 
 
 def _unavailable() -> str:
@@ -355,8 +403,8 @@ class NativeIntegrator:
         return xs[:done], error, stats
 
 
-def ode_integrator(name: str, f: ca.Function, grid, rtol: float, atol: float,
-                   max_steps: int) -> NativeIntegrator:
+def ode_integrator(name: str, f, grid, rtol: float, atol: float, max_steps: int, *,
+                   known_as: str | None = None) -> NativeIntegrator:
     """The compiled DOP853 integrator of ``xdot = f(t, x, p)`` on ``grid``.
 
     The library (``f``'s generated C and the integrator) is built on the first
@@ -366,18 +414,37 @@ def ode_integrator(name: str, f: ca.Function, grid, rtol: float, atol: float,
     Args:
         name: the cache entry's name (the library is ``NAME_dop853-KEY.so``).
         f: a CasADi Function of ``(t, x, p)`` (scalar, column, column) with one
-            output, ``xdot`` (same size as ``x``).
+            output, ``xdot`` (same size as ``x``); with ``known_as``, also a
+            callable of no arguments that returns it (called only when the
+            library or its record has to be made).
         grid: output times, strictly increasing, in (0, t_end]; the run ends at
             the last.
         rtol, atol: tolerances of the error test.
         max_steps: most steps between two output times.
+        known_as: a string that determines ``f`` (it must change whenever ``f``
+            could; :func:`snakeocp.models._store.graph_identity` for an ODE
+            derived from a stored model graph). The digest of ``f``'s
+            serialisation and its sizes are kept in the cache under it, so later
+            processes neither build nor serialise ``f``; the library's key is
+            still the digest of the graph. None: ``f`` is serialised for its key.
 
     Raises:
         NativeSolverUnavailable: compilation is off, no C compiler was found or
             the build failed (a ValueError: the message says which and what to
             use instead).
     """
-    if f.n_in() != 3 or f.n_out() != 1 or f.nnz_out(0) != f.nnz_in(1) or f.nnz_in(0) != 1:
-        raise ValueError(f"f must be a Function of (t, x, p) returning xdot, got {f}")
+    if known_as is not None:
+        make = (lambda: f) if isinstance(f, ca.Function) else f
+        lib, n_x, n_p = _known_library(name, make, known_as)
+        return NativeIntegrator(lib, n_x, n_p, grid, rtol, atol, max_steps)
+    f = _checked(f)
     return NativeIntegrator(_library(name, f), f.nnz_in(1), f.nnz_in(2), grid, rtol, atol,
                             max_steps)
+
+
+def _checked(f) -> ca.Function:
+    """``f`` if it is a Function of ``(t, x, p)`` returning ``xdot``, else a ValueError."""
+    if (not isinstance(f, ca.Function) or f.n_in() != 3 or f.n_out() != 1
+            or f.nnz_out(0) != f.nnz_in(1) or f.nnz_in(0) != 1):
+        raise ValueError(f"f must be a Function of (t, x, p) returning xdot, got {f}")
+    return f
