@@ -183,3 +183,26 @@ def test_a_warm_process_neither_builds_nor_serialises_the_ode(compiling, monkeyp
     assert len(built) == 1 and np.array_equal(remade.x, first.x)
     digest, n_x, n_p = records[0].read_text().split()
     assert len(digest) == 64 and int(n_x) == _model().n_x
+
+
+@needs_cc
+def test_a_warm_process_builds_no_idas_dae_either(compiling, monkeypatch):
+    """The same for IDAS's compiled DAE (``compiled.integrator(known_as=...)``): once
+    its library is built, a later process (a new model from the store) calls no
+    ``_segment_dae`` and gets the numbers bit for bit; the VM's too."""
+    from snakeocp.closedloop import pd
+
+    monkeypatch.setenv("SNAKEOCP_COMPILE_EAGER", "1")
+    compiled.set_enabled(False)
+    vm = simulate(_model(), GAIT, JointPD(), timepts=T, solver="idas")
+    compiled.set_enabled(True)
+    first = simulate(_model(), GAIT, JointPD(), timepts=T, solver="idas")
+    assert list(compiling.glob("control_oriented_idas_acceleration_dae-*.serial"))
+    built, plain_dae = [], pd._segment_dae
+    monkeypatch.setattr(pd, "_segment_dae", lambda *a: built.append(a) or plain_dae(*a))
+    compiled.REPORTS.clear()
+    again = simulate(_model(), GAIT, JointPD(), timepts=T, solver="idas")
+    assert built == []
+    assert {r.action for r in compiled.REPORTS if r.name.endswith("_acceleration")} == \
+        {"loaded"}
+    assert np.array_equal(again.x, first.x) and np.array_equal(first.x, vm.x)

@@ -267,12 +267,14 @@ def _new_integrator(model: Model, kind: str, solver: str, grid: tuple[float, ...
 
         return compiled.ode_integrator(name, ode, grid, rtol, atol, max_steps,
                                        known_as=graph_identity(model, f"segment_ode {kind}"))
-    dae, solver_opts = dae_of(solver)
     name = f"{model.name.replace('-', '_')}_{solver}_{kind}"
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, **solver_opts}
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps,
+            **_solver_options(solver)}
     if differentiable:
-        return ca.integrator(name, solver, dae, 0.0, list(grid), opts)
-    return compiled.integrator(name, solver, dae, 0.0, grid, opts)
+        return ca.integrator(name, solver, dae_of(solver)[0], 0.0, list(grid), opts)
+    # the DAE is built only when its library or the record of its key is missing
+    return compiled.integrator(name, solver, lambda: dae_of(solver)[0], 0.0, grid, opts,
+                               known_as=graph_identity(model, f"segment_dae {kind} {solver}"))
 
 
 def _segment_ode(dae: dict, name: str) -> ca.Function:
@@ -290,19 +292,24 @@ def _segment_dae(model: Model, kind: str, solver: str) -> tuple[dict, dict]:
     t = seg[0] + tau * seg[1]
     if solver == "idas":
         dae = _pd_dae(model, kind, t, x, g, p, seg[1])
-        # (CSparse's LU instead of the default sparse QR would take 10-20 % less
-        # time, but a blown-up coefficient then ends in a Newton failure instead of
-        # the NaN the residual reports, and the run's reason is lost)
-        opts: dict = {"calc_ic": True, "suppress_algebraic": True}
     else:
         xdot = closed_loop_functions(model, kind)["xdot"](t, x, g, p)
         dae = {"x": x, "ode": seg[1] * xdot}
-        # CVODES's default Newton convergence test (0.1 of the local error
-        # weight) leaves a nonlinear-solver error that, accumulated over the
-        # paper's 200 s runs, reaches 1e-5 m at rtol = 1e-8; 0.01 removes it.
-        opts = {"nonlin_conv_coeff": 0.01}
     dae.update(p=ca.vertcat(p, g, seg), t=tau)
-    return dae, opts
+    return dae, _solver_options(solver)
+
+
+def _solver_options(solver: str) -> dict:
+    """The options of the segment integrators of ``solver`` beside the tolerances."""
+    if solver == "idas":
+        # (CSparse's LU instead of the default sparse QR would take 10-20 % less
+        # time, but a blown-up coefficient then ends in a Newton failure instead of
+        # the NaN the residual reports, and the run's reason is lost)
+        return {"calc_ic": True, "suppress_algebraic": True}
+    # CVODES's default Newton convergence test (0.1 of the local error weight)
+    # leaves a nonlinear-solver error that, accumulated over the paper's 200 s
+    # runs, reaches 1e-5 m at rtol = 1e-8; 0.01 removes it.
+    return {"nonlin_conv_coeff": 0.01}
 
 
 def integrator_inputs(model: Model, controller: JointPD, solver: str, x, g, p,

@@ -9,12 +9,13 @@ import time
 import casadi as ca
 
 from ._common import (REPORTS, CompileReport, cache_dir, cached_library, compiler, eager,
-                      enabled, fallback_notice)
+                      enabled, fallback_notice, write_record)
 
 __all__ = ["integrator"]
 
 
-def integrator(name: str, solver: str, dae: dict, t0: float, grid, opts: dict) -> ca.Function:
+def integrator(name: str, solver: str, dae, t0: float, grid, opts: dict, *,
+               known_as: str | None = None) -> ca.Function:
     """``casadi.integrator`` whose DAE is compiled C, kept on disk and shared.
 
     The DAE (a Function of ``t, x, z, p, u``) and the Jacobian blocks the solver
@@ -35,37 +36,52 @@ def integrator(name: str, solver: str, dae: dict, t0: float, grid, opts: dict) -
     Args:
         name, solver, t0, grid, opts: as for ``casadi.integrator``.
         dae: the DAE as a dict of SX expressions (keys of ``casadi.dyn_in()`` and
-            ``casadi.dyn_out()``).
+            ``casadi.dyn_out()``); with ``known_as``, also a callable of no
+            arguments that returns it (called only when it is needed: the library
+            or its record missing, the first request, a fallback).
+        known_as: a string that determines the DAE (it must change whenever the
+            DAE could; :func:`snakeocp.models._store.graph_identity` for one derived
+            from a stored model graph): the digest of its serialisation is kept in
+            the cache under it (``NAME_dae-TAG.serial``), so a later process whose
+            library is whole neither builds nor serialises the DAE. None: the DAE
+            is serialised for the key.
     """
     t_start = time.perf_counter()
     grid = [float(g) for g in grid]
+    got: list = []
+
+    def dae_dict() -> dict:
+        if not got:
+            got.append(dae if isinstance(dae, dict) else dae())
+        return got[0]
+
     if not enabled():
-        return ca.integrator(name, solver, dae, t0, grid, opts)
+        return ca.integrator(name, solver, dae_dict(), t0, grid, opts)
     if compiler() is None:
         fallback_notice("no C compiler found (set SNAKEOCP_CC)", name, t_start)
-        return ca.integrator(name, solver, dae, t0, grid, opts)
-    f, identity = _prepared(name, solver, dae)
+        return ca.integrator(name, solver, dae_dict(), t0, grid, opts)
+    f_name, identity = _identified(name, solver, dae_dict, known_as)
     extra = {"integrator": name, "solver": solver}
 
     def source() -> str:
-        return _dae_source(f, solver, dae, opts)
+        return _dae_source(_prepared(name, solver, dae_dict())[0], solver, dae_dict(), opts)
 
-    lib, action = cached_library(f.name(), identity, source, extra, None, build=False)
+    lib, action = cached_library(f_name, identity, source, extra, None, build=False)
     if lib is None and action == "missing":
         if not eager() and not _seen_before(name, solver, t0, grid, opts, identity):
             # first use of this integrator (model, grid, options): compiling takes
             # seconds, so it pays only for integrators that come back; this one
             # runs on the VM and the DAE is compiled when it is asked for again
             REPORTS.append(CompileReport(name, "deferred", time.perf_counter() - t_start))
-            return ca.integrator(name, solver, dae, t0, grid, opts)
-        lib, action = cached_library(f.name(), identity, source, extra, None)
+            return ca.integrator(name, solver, dae_dict(), t0, grid, opts)
+        lib, action = cached_library(f_name, identity, source, extra, None)
     if lib is None:
-        return ca.integrator(name, solver, dae, t0, grid, opts)
+        return ca.integrator(name, solver, dae_dict(), t0, grid, opts)
     try:
-        F = ca.integrator(name, solver, _external(f.name(), lib), t0, grid, opts)
+        F = ca.integrator(name, solver, _external(f_name, lib), t0, grid, opts)
     except RuntimeError as err:
         fallback_notice(f"loading {lib.name} failed: {err}", name, t_start)
-        return ca.integrator(name, solver, dae, t0, grid, opts)
+        return ca.integrator(name, solver, dae_dict(), t0, grid, opts)
     REPORTS.append(CompileReport(name, action, time.perf_counter() - t_start, str(lib)))
     return F
 
@@ -92,6 +108,26 @@ def _prepared(name: str, solver: str, dae: dict) -> tuple[ca.Function, str]:
     # the values are kept too: a dict given again with an entry replaced is new
     _PREPARED[id(dae)] = (dae, (name, solver, values), tuple(dae.values()), f, identity)
     return f, identity
+
+
+def _identified(name: str, solver: str, dae_dict, known_as: str | None) -> tuple[str, str]:
+    """``(DAE Function's name, identity)``; with ``known_as`` the identity holds the
+    digest of the DAE's serialisation from its record (``dae_dict()`` is called only
+    to make a missing or damaged record)."""
+    if known_as is None:
+        f, identity = _prepared(name, solver, dae_dict())
+        return f.name(), identity
+    tag = hashlib.sha256(known_as.encode()).hexdigest()[:32]
+    record = cache_dir() / f"{name}_dae-{tag}.serial"
+    try:
+        digest = record.read_text().strip()
+        if len(digest) != 64 or any(c not in "0123456789abcdef" for c in digest):
+            raise ValueError(digest)
+    except (OSError, UnicodeDecodeError, ValueError):
+        f, _ = _prepared(name, solver, dae_dict())
+        digest = hashlib.sha256(f.serialize().encode()).hexdigest()
+        write_record(record, digest + "\n")
+    return f"{name}_dae", f"{solver}\nserialised, sha256 {digest}"
 
 
 def _external(name: str, lib) -> ca.Function:
