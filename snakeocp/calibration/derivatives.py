@@ -1,5 +1,6 @@
-"""Exact Jacobian and Lagrangian Hessian of the calibration NLP, assembled from
-one shooting interval's and one sample's derivatives, compiled.
+"""The calibration NLP for IPOPT with its exact derivatives (constraint Jacobian,
+Lagrangian Hessian, objective gradient, and the residual Jacobian of the
+report), assembled from one shooting interval's and one sample's, compiled.
 
 The NLP of :class:`~.shooting.CalibrationProblem` has the decision vector
 ``x = [z; vec(W_r) for each run r; vec(Z_r) for each run r]`` (node states
@@ -18,11 +19,14 @@ and every sample's output see only their own node and copy, so
 with ``M_c = 2 s w_c^2 / n A_c' A_c`` (banded: the period filter), ``G = lam_f
 M (Y - Y^ref)`` the objective's gradient in the outputs, ``J_k``, ``H_s,k`` the
 Jacobian and the Hessian of ``lam_k' step`` of one interval and ``J_Y``,
-``H_y,k`` those of ``G_k' y`` of one sample, each built once in SX (a few
-hundred to a few thousand operations), compiled (:func:`snakeocp.compiled.compile_function`)
-and mapped over the intervals. CasADi's own AD on the MX graph gives the same
-matrices (tested) but runs the second derivatives of every mapped step on the
-virtual machine, about a second per Hessian on the small gait set.
+``H_y,k`` those of ``G_k' y`` of one sample, each built once in SX (the step's
+Hessian, the largest, is about 30 000 instructions for N = 10), compiled
+(:func:`snakeocp.compiled.compile_function`) and mapped over the intervals;
+``f``, ``g`` and ``grad_f = J_Y' M (Y - Y^ref)`` go through the same blocks.
+CasADi's own AD on the MX graph gives the same matrices (tested) but runs the
+second derivatives of every mapped step on the virtual machine: 0.8 s per
+Hessian on the small gait set, against 41 ms for these blocks on the VM and
+2.4 ms compiled.
 """
 
 from __future__ import annotations
