@@ -187,7 +187,11 @@ def register(sub) -> None:
     p.add_argument("--samples-per-period", type=int, default=40)
     p.add_argument("--steady-tol", type=float, default=0.01,
                    help="relative period-to-period change counted as steady (default 0.01)")
-    p.add_argument("--solver", choices=["idas", "cvodes"], default="idas")
+    p.add_argument("--solver", choices=["idas", "cvodes"], default="idas",
+                   help="integrator of the full closed loop, used with --no-compile or "
+                        "--controller torque; compiled under the acceleration PD every "
+                        "point integrates the reduced closed loop's body states with "
+                        "DOP853 at --rtol/--atol instead (default: idas)")
     p.add_argument("--rtol", type=float, default=1e-6)
     p.add_argument("--atol", type=float, default=1e-6)
     p.add_argument("--workers", type=int, help="local worker processes (default: all "
