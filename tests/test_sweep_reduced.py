@@ -35,34 +35,37 @@ CENTRE = (20, 120, 40)
 REFERENCE_ERROR, ABSOLUTE_FLOOR = 1e-9, 1e-12
 
 
-def _spec(point, rtol: float, model: str = "complex") -> SweepSpec:
+def _spec(point, rtol: float, model: str = "complex", options=None) -> SweepSpec:
     """One gait ``(alpha, omega, beta)``: alpha in deg for revolute joints, in m for
     prismatic ones (the control-oriented model), omega in deg/s, beta in deg."""
     a, w, b = np.radians(point)
     a = a if model == "complex" else point[0]
     return SweepSpec(model=model, grid={"alpha": [a], "omega": [w], "beta": [b]},
                      base={"n_links": 10}, periods=5, average_periods=2,
-                     samples_per_period=20, rtol=rtol, atol=rtol)
+                     samples_per_period=20, rtol=rtol, atol=rtol, options=options or {})
 
 
-def _records(points, rtol: float, compiled_on: bool, model: str = "complex") -> list[dict]:
+def _records(points, rtol: float, compiled_on: bool, model: str = "complex",
+             options=None) -> list[dict]:
     compiled.set_enabled(compiled_on)
     try:
-        return [evaluate_point(_spec(p, rtol, model).settings(0)) for p in points]
+        return [evaluate_point(_spec(p, rtol, model, options).settings(0)) for p in points]
     finally:
         compiled.set_enabled(None)
 
 
-def record_errors(points, model: str = "complex") -> list[dict]:
-    """Per point and quantity: ``(reduced error, IDAS error)`` against IDAS at 1e-11.
+def record_errors(points, model: str = "complex", options=None) -> list[dict]:
+    """Per point and quantity: ``(reduced error, IDAS error, reference)`` against
+    IDAS at 1e-11.
 
     Args:
         points: (alpha, omega, beta) in deg, deg/s, deg.
         model: the model.
+        options: the model's structural options.
     """
-    ref = _records(points, 1e-11, False, model)
-    idas = _records(points, 1e-6, False, model)
-    new = _records(points, 1e-6, True, model)
+    ref = _records(points, 1e-11, False, model, options)
+    idas = _records(points, 1e-6, False, model, options)
+    new = _records(points, 1e-6, True, model, options)
     rows = []
     for p, r, i, n in zip(points, ref, idas, new):
         assert r["status"] == i["status"] == n["status"] == "ok", (p, n["reason"])
@@ -103,6 +106,13 @@ def test_the_centre_is_within_idas_error(cache):
 def test_the_corners_are_within_idas_error(cache):
     """The eight corners of the benchmark sweep's range, complex model."""
     _check(record_errors(CORNERS))
+
+
+@pytest.mark.slow
+def test_quadratic_drag_is_within_idas_error(cache):
+    """The complex model with [1]'s quadratic drag (|v| v is not smooth): the
+    centre gait, where DOP853 at the sweep's own tolerance was not."""
+    _check(record_errors([CENTRE, CORNERS[0], CORNERS[-1]], options={"quadratic_drag": True}))
 
 
 @pytest.mark.slow

@@ -170,8 +170,10 @@ def _run(model, gait, ctrl, params, timepts, s: dict):
     loop (:mod:`.reduced`); otherwise :func:`~snakeocp.simulate.simulate`."""
     if reduced.applies(model, ctrl.kind):
         p = model.params_vector(params)
+        tol = reduced.TOLERANCE_FACTOR
         samples, error = reduced.simulate_body(model, gait, ctrl, p, float(timepts[-1]),
-                                               len(timepts) - 1, s["rtol"], s["atol"])
+                                               len(timepts) - 1, tol * s["rtol"],
+                                               tol * s["atol"])
         if not error:
             return samples, ""
         t = samples.t

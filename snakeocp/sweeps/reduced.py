@@ -11,7 +11,7 @@ integrating. They are not stiff: the PD's fast error mode (-45.6 1/s at ``k_p =
 the closed form. The ODE ``s' = f(tau, s, P)`` in the normalised time ``tau = t
 / t_end`` (one library serves every gait of a sample count) goes to the
 compiled DOP853 (:func:`snakeocp.compiled.ode_integrator`, adaptive, every
-sample a step end); the record's samples (forward velocity, heading, actuator
+sample a step end, at a tenth of the sweep's tolerances: :data:`TOLERANCE_FACTOR`); the record's samples (forward velocity, heading, actuator
 values, joint velocities, power) come from one compiled map over the samples,
 and :func:`snakeocp.sweeps.evaluate.trajectory_metrics` reduces them exactly as
 it reduces a :class:`~snakeocp.trajectory.Trajectory` (same trapezoids, same
@@ -42,6 +42,11 @@ __all__ = ["applies", "BodySamples", "simulate_body"]
 
 #: most DOP853 steps between two samples
 MAX_STEPS = 20000
+#: DOP853 runs at the sweep's rtol and atol times this: at the sweep's own 1e-6
+#: the complex model with quadratic drag (|v| v, not smooth) strayed by 5.9e-8
+#: m/s in mean speed at the centre gait, over IDAS's 3.7e-8; at 1e-7 by 6.6e-10,
+#: for 2 % more evaluations on the linear-drag model (1310 against 1286)
+TOLERANCE_FACTOR = 0.1
 
 
 def applies(model: Model, kind: str) -> bool:
