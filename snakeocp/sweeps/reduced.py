@@ -11,15 +11,17 @@ integrating. They are not stiff: the PD's fast error mode (-45.6 1/s at ``k_p =
 the closed form. The ODE ``s' = f(tau, s, P)`` in the normalised time ``tau = t
 / t_end`` (one library serves every gait of a sample count) goes to the
 compiled DOP853 (:func:`snakeocp.compiled.ode_integrator`, adaptive, every
-sample a step end, at a tenth of the sweep's tolerances: :data:`TOLERANCE_FACTOR`); the record's samples (forward velocity, heading, actuator
-values, joint velocities, power) come from one compiled map over the samples,
+sample a step end, at a tenth of the sweep's tolerances:
+:data:`TOLERANCE_FACTOR`); the record's samples (forward velocity, heading,
+actuator values, joint velocities, power) come from one compiled map over the
+samples,
 and :func:`snakeocp.sweeps.evaluate.trajectory_metrics` reduces them exactly as
 it reduces a :class:`~snakeocp.trajectory.Trajectory` (same trapezoids, same
 windows).
 
-Used by :func:`snakeocp.sweeps.evaluate_point` when compilation is on, the
-controller is ``"acceleration"``;
-otherwise the point is simulated as before (IDAS or CVODES on the full loop).
+Used by :func:`snakeocp.sweeps.evaluate_point` when compilation is on and the
+controller is ``"acceleration"`` (any model: the computed torque serves any
+input matrix); otherwise the point is simulated as before (IDAS or CVODES on the full loop).
 Its records differ from IDAS's by less than IDAS's own error at the sweep's
 tolerance (``tests/test_sweep_reduced.py``, benchmarks/README.md).
 """
