@@ -108,6 +108,19 @@ def test_the_corners_are_within_idas_error(cache):
     _check(record_errors(CORNERS))
 
 
+def test_two_formulations_agree(cache):
+    """The body states with the joints in closed form (DOP853 at 1e-11) against
+    the full DAE (IDAS at 1e-11): the same records to 1e-8 (1 + |value|) (measured
+    on 64 gaits: mean speed within 3.7e-11 m/s, powers within 5.4e-10 W)."""
+    points = [CENTRE, CORNERS[0], CORNERS[-1]]
+    ref = _records(points, 1e-11, False)
+    tight = _records(points, 1e-10, True)          # DOP853 at TOLERANCE_FACTOR * 1e-10
+    for p, r, t in zip(points, ref, tight):
+        for k in ("mean_forward_velocity", "mean_power", "mean_absolute_power",
+                  "turning_rate", "max_abs_actuator"):
+            assert abs(t[k] - r[k]) <= 1e-8 * (1 + abs(r[k])), (p, k, t[k], r[k])
+
+
 @pytest.mark.slow
 def test_quadratic_drag_is_within_idas_error(cache):
     """The complex model with [1]'s quadratic drag (|v| v is not smooth): the
