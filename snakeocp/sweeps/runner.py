@@ -28,7 +28,8 @@ import socket
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Callable
 from urllib.parse import urlparse
@@ -59,7 +60,10 @@ class SweepRun:
         simulated_time: simulated seconds of the points computed in this call.
         executor: ``"serial"``, ``"processes"`` or ``"dask"``.
         workers: number of workers used.
-        dataset: the labelled results (:func:`~snakeocp.sweeps.store.results_dataset`).
+        store: the result store (the records in memory; the file is closed).
+        dataset: the labelled results (:func:`~snakeocp.sweeps.store.results_dataset`),
+            built on first access (it imports xarray: seconds that a sweep whose
+            caller reads the file, or only the counts, does not pay).
     """
 
     path: Path
@@ -71,7 +75,11 @@ class SweepRun:
     simulated_time: float
     executor: str
     workers: int
-    dataset: object
+    store: SweepStore = field(repr=False)
+
+    @cached_property
+    def dataset(self):
+        return self.store.dataset()
 
 
 def check_scheduler(address: str, timeout: float = 3.0) -> tuple[str, int]:
@@ -205,12 +213,11 @@ def _run_locked(spec, store, workers, scheduler, connect_timeout, progress) -> S
         else:
             executor = "processes"
             _run_processes(spec, todo, record, n_workers)
-    ds = store.dataset()
     failed = sum(1 for r in store.records.values() if r.get("status") != "ok")
     return SweepRun(path=Path(path), n_points=spec.n_points, reused=reused,
                     computed=done[0], failed=failed,
                     wall_time=time.perf_counter() - wall0, simulated_time=sim[0],
-                    executor=executor, workers=n_workers, dataset=ds)
+                    executor=executor, workers=n_workers, store=store)
 
 
 def _run_serial(spec, todo, record) -> None:
