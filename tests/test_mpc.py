@@ -330,6 +330,43 @@ def test_path_following_uses_no_more_power_than_ilos(path_runs):
     assert mpc.summary()["mean_power"] <= ilos["mean_power"]
 
 
+def _corner_run(offset):
+    from dataclasses import replace
+
+    from snakeocp.guidance import Path
+    from snakeocp.mpc.compare import mpc_models
+
+    plant, pred = mpc_models("complex", (0.0, 0.05))
+    path = Path(((0.0, 0.0), (4.0, 0.0), (4.0, 8.0)), acceptance_radius=0.6)
+    s = MpcSettings(nlp_solver="rti", weights=replace(MpcWeights(), offset=offset))
+    return run_mpc(plant, pred, s, t_final=70.0, path=path, start_position=(0.0, 0.0),
+                   start_heading=0.0, raise_on_failure=False), path
+
+
+@pytest.mark.slow
+def test_a_free_joint_offset_takes_a_90_degree_corner():
+    """A 90 deg waypoint corner on the complex plant under the current: with the
+    default weights the plan stalls on the new line (the undulation de-phased,
+    no thrust: the robot drifts with the current, heading far off the line), a
+    local minimum of the 3 s horizon, since turning needs thrust, and thrust in
+    the old heading leaves the line; with the mean joint offset weighted lightly
+    (``offset = 0.5``) it steers through the corner and follows the new line.
+    The default is the negative control."""
+    for offset, takes_it in ((0.5, True), (MpcWeights().gait, False)):
+        res, path = _corner_run(offset)
+        tr = res.trajectory
+        last = tr.t >= tr.t[-1] - 10.0
+        heading_error = np.degrees(np.abs(np.mean(tr.heading[last]) - math.pi / 2))
+        v_along = np.mean(tr.cm_velocity[last, 1]) - 0.05      # through the water
+        assert res.summary()["failures"] == 0
+        if takes_it:
+            assert res.summary()["waypoints_reached"] == 2
+            assert heading_error < 10.0 and v_along > 0.1
+            assert np.max(np.abs(res.cross_track_error[last])) < 0.1
+        else:
+            assert heading_error > 20.0 and abs(v_along) < 0.03
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured (compiled): 0.184 m/s over the last 60 s "
                    "at 0.199 W; the plan's departures from the best gait, which the "

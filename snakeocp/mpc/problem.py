@@ -76,15 +76,20 @@ class MpcWeights:
     Path objective, per stage (docs/mpc.md)::
 
         w_cross (e / e_ref)^2 + w_heading 2 (1 - cos(theta - theta_los))
-        + w_gait |phi - phi_gait(t)|^2 / alpha^2 + w_accel |a|^2 / a_max^2
+        + (w_gait |d - m 1|^2 + w_offset (N-1) m^2) / alpha^2 + w_accel |a|^2 / a_max^2
         - w_progress (p_dot . path direction) / v_ref
+
+    with ``d = phi - phi_gait(t)`` and ``m`` its mean over the joints: the
+    deviation from the gait's wave, and the joint offset the plan steers with
+    (``w_offset = w_gait`` is the plain ``w_gait |d|^2 / alpha^2``);
 
     with ``e`` the cross-track error (P1), ``theta_los = gamma - atan(e /
     lookahead)`` the line-of-sight heading, ``phi_gait`` the gait's joint
     reference with zero offset; the last term rewards progress along the path
     (without it the robot may as well swim the other way). Speed objective::
 
-        -w_speed v_t / v_ref + w_gait |phi - phi_gait(t)|^2 / alpha^2 + w_accel |a|^2 / a_max^2
+        -w_speed v_t / v_ref + (w_gait |d - m 1|^2 + w_offset (N-1) m^2) / alpha^2
+        + w_accel |a|^2 / a_max^2
 
     (the gait term keeps the plan near the shapes the prediction model was made
     for: without it the economic plan drove the control-oriented model towards
@@ -93,7 +98,9 @@ class MpcWeights:
     Attributes:
         cross_track: ``w_cross`` (e_ref = 1 m).
         heading: ``w_heading``.
-        gait: ``w_gait``: how strongly the plan keeps the gait's shape.
+        gait: ``w_gait``: how strongly the plan keeps the gait's wave.
+        offset: ``w_offset``: how strongly the plan keeps the gait's zero mean
+            joint offset (the offset steers, as phi_0 does for LOS).
         acceleration: ``w_accel``.
         speed: ``w_speed`` (v_ref = 0.1 m/s).
         progress: ``w_progress``, small: it only tells the two directions along
@@ -111,10 +118,11 @@ class MpcWeights:
     progress: float = 0.1
     terminal: float = 5.0
     lookahead: float = 2.8
+    offset: float = 5.0
 
     def __post_init__(self):
         for name in ("cross_track", "heading", "gait", "acceleration", "speed", "progress",
-                     "terminal"):
+                     "terminal", "offset"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"weight {name} must be >= 0, got {v!r}")
@@ -123,11 +131,11 @@ class MpcWeights:
     def vector(self) -> list[float]:
         """The weights in the order the transcription takes them."""
         return [self.cross_track, self.heading, self.gait, self.acceleration, self.speed,
-                self.terminal, self.lookahead, self.progress]
+                self.terminal, self.lookahead, self.progress, self.offset]
 
     def to_dict(self) -> dict:
         return dict(zip(("cross_track", "heading", "gait", "acceleration", "speed",
-                         "terminal", "lookahead", "progress"), self.vector()))
+                         "terminal", "lookahead", "progress", "offset"), self.vector()))
 
 
 @dataclass(frozen=True)

@@ -51,7 +51,7 @@ def parameter_layout(model: Model) -> dict[str, slice]:
         model: the prediction model.
     """
     sizes = [("x_init", model.n_x), ("p", model.n_p), ("t0", 1), ("path", 3),
-             ("gait", 3 + model.n_u), ("weights", 8), ("energy_budget", 1),
+             ("gait", 3 + model.n_u), ("weights", 9), ("energy_budget", 1),
              ("stage_power", 1)]
     out, i = {}, 0
     for name, n in sizes:
@@ -199,7 +199,7 @@ def gait_vector(gait: Gait, model: Model) -> np.ndarray:
 def _stage_cost(model: Model, settings: MpcSettings, x, a, t, P, lay, a_max):
     """The stage cost of the objective (see :class:`MpcWeights`)."""
     w = P[lay["weights"]]
-    w_cross, w_head, w_gait, w_acc, w_speed, _, delta, w_prog = (w[i] for i in range(8))
+    w_cross, w_head, w_gait, w_acc, w_speed, _, delta, w_prog, w_off = (w[i] for i in range(9))
     n = model.n_links
     cost = w_acc * ca.sumsqr(a) / a_max**2
     theta = x[model.planar.heading]
@@ -209,8 +209,11 @@ def _stage_cost(model: Model, settings: MpcSettings, x, a, t, P, lay, a_max):
     alpha, omega, beta, prof = g[0], g[1], g[2], g[3:3 + n - 1]
     phi_gait = alpha * prof * ca.sin(omega * t + beta * ca.DM(np.arange(n - 1)))
     phi = ca.DM(model.joint_selector) @ x[:model.n_q]
-    # both objectives stay near the gait's shape: where the prediction model holds
-    cost += w_gait * ca.sumsqr(phi - phi_gait) / alpha**2
+    # both objectives stay near the gait's wave (where the prediction model holds);
+    # its mean joint offset m, which steers, has a weight of its own
+    d = phi - phi_gait
+    m = ca.sum1(d) / (n - 1)
+    cost += (w_gait * ca.sumsqr(d - m) + w_off * (n - 1) * m**2) / alpha**2
     if settings.objective == "path":
         xk, yk, gamma = (P[lay["path"]][j] for j in range(3))
         e = -(px - xk) * ca.sin(gamma) + (py - yk) * ca.cos(gamma)          # (P1)
