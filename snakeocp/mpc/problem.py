@@ -100,7 +100,9 @@ class MpcWeights:
         heading: ``w_heading``.
         gait: ``w_gait``: how strongly the plan keeps the gait's wave.
         offset: ``w_offset``: how strongly the plan keeps the gait's zero mean
-            joint offset (the offset steers, as phi_0 does for LOS).
+            joint offset (the offset steers, as phi_0 does for LOS). Only when it
+            differs from ``gait`` is the split term built into the NLP (it couples
+            the joints in the Hessian); otherwise the term is ``w_gait |d|^2``.
         acceleration: ``w_accel``.
         speed: ``w_speed`` (v_ref = 0.1 m/s).
         progress: ``w_progress``, small: it only tells the two directions along

@@ -210,10 +210,15 @@ def _stage_cost(model: Model, settings: MpcSettings, x, a, t, P, lay, a_max):
     phi_gait = alpha * prof * ca.sin(omega * t + beta * ca.DM(np.arange(n - 1)))
     phi = ca.DM(model.joint_selector) @ x[:model.n_q]
     # both objectives stay near the gait's wave (where the prediction model holds);
-    # its mean joint offset m, which steers, has a weight of its own
+    # its mean joint offset m, which steers, has a weight of its own. The split
+    # couples the joints in the Hessian, so it is built only when the settings
+    # weight the offset apart (else the NLP is the one before the split)
     d = phi - phi_gait
-    m = ca.sum1(d) / (n - 1)
-    cost += (w_gait * ca.sumsqr(d - m) + w_off * (n - 1) * m**2) / alpha**2
+    if settings.weights.offset == settings.weights.gait:
+        cost += w_gait * ca.sumsqr(d) / alpha**2
+    else:
+        m = ca.sum1(d) / (n - 1)
+        cost += (w_gait * ca.sumsqr(d - m) + w_off * (n - 1) * m**2) / alpha**2
     if settings.objective == "path":
         xk, yk, gamma = (P[lay["path"]][j] for j in range(3))
         e = -(px - xk) * ca.sin(gamma) + (py - yk) * ca.cos(gamma)          # (P1)
@@ -237,7 +242,8 @@ def transcribe(model: Model, settings: MpcSettings) -> Transcription:
     """
     return model.cached(("mpc_transcription", settings.objective, settings.stages,
                          settings.dt, settings.substeps, settings.limits,
-                         settings.periodic_terminal, bounded_nodes(settings)),
+                         settings.periodic_terminal, bounded_nodes(settings),
+                         settings.weights.offset != settings.weights.gait),
                         lambda: _transcribe(model, settings))
 
 
