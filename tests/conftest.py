@@ -95,3 +95,28 @@ def interrupted_script():
     for proc in started:
         proc.kill()
         proc.wait()
+
+
+@pytest.fixture(scope="module")
+def module_cache(tmp_path_factory):
+    """One cold compile cache per test module: each library is compiled once per
+    module, as CI's fresh clone pays it."""
+    return tmp_path_factory.mktemp("compiled") / "cache"
+
+
+@pytest.fixture
+def shared_cache(module_cache, monkeypatch):
+    """The module's compile cache as SNAKEOCP_CACHE_DIR, the default compiler."""
+    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(module_cache))
+    monkeypatch.delenv("SNAKEOCP_CC", raising=False)
+    yield module_cache
+
+
+@pytest.fixture
+def compiling(shared_cache):
+    """:func:`shared_cache` with compilation switched on for the test."""
+    from snakeocp import compiled
+
+    compiled.set_enabled(True)
+    yield shared_cache
+    compiled.set_enabled(None)

@@ -16,21 +16,6 @@ from snakeocp.status import Status
 pytestmark = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
 
 
-@pytest.fixture(scope="module")
-def module_cache(tmp_path_factory):
-    """One cold cache for the module: each library is compiled once (CI's cost)."""
-    return tmp_path_factory.mktemp("native") / "cache"
-
-
-@pytest.fixture
-def cache(module_cache, monkeypatch):
-    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(module_cache))
-    monkeypatch.delenv("SNAKEOCP_CC", raising=False)
-    compiled.set_enabled(True)
-    yield module_cache
-    compiled.set_enabled(None)
-
-
 def _oscillator():
     """x'' = -w^2 x - 2 z w x' (p = [w, z]): exact solution known."""
     t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("p", 2)
@@ -46,7 +31,7 @@ def _exact(t, w, z):
                      -e * (w ** 2 / wd) * np.sin(wd * t)], axis=1)
 
 
-def test_order_against_the_exact_solution(cache):
+def test_order_against_the_exact_solution(compiling):
     """The error falls with the tolerance as an 8th-order method's does (about
     tol^(8/9) per step size), with fewer than 2.5 times the evaluations per two
     decades; a sparse output grid does not force small steps."""
@@ -65,7 +50,7 @@ def test_order_against_the_exact_solution(cache):
     assert stats["n_steps"] > 3 * grid.size         # several steps per output interval
 
 
-def test_samples_at_the_stability_limit_are_as_accurate_as_the_steps(cache):
+def test_samples_at_the_stability_limit_are_as_accurate_as_the_steps(compiling):
     """A joint under the PD (41), k_p = 200, k_d = 50 (poles -4.4, -45.6 1/s),
     tracking sin t from on the reference, rtol = atol = 1e-5: the steps sit at
     DOP853's stability limit (several per output interval, some rejected), where
@@ -86,7 +71,7 @@ def test_samples_at_the_stability_limit_are_as_accurate_as_the_steps(cache):
     assert stats["n_steps"] < 1.2 * grid.size       # on the 0.05 s grid: one step each
 
 
-def test_a_too_long_first_try_is_rejected_and_the_result_still_accurate(cache):
+def test_a_too_long_first_try_is_rejected_and_the_result_still_accurate(compiling):
     """Stiff decay x' = -k x from a step far beyond the stable one: rejected steps,
     then the exact e^(-k t) to the tolerance."""
     t, x, p = ca.SX.sym("t"), ca.SX.sym("x"), ca.SX.sym("p")
@@ -100,7 +85,7 @@ def test_a_too_long_first_try_is_rejected_and_the_result_still_accurate(cache):
     assert np.max(np.abs(xs[:, 0] - exact)) < 1e-8
 
 
-def test_nan_stops_the_run_in_words_and_keeps_the_samples_before(cache):
+def test_nan_stops_the_run_in_words_and_keeps_the_samples_before(compiling):
     """x' = sqrt(1 - 4 t): NaN past t = 0.25; samples before it are kept and exact."""
     t, x, p = ca.SX.sym("t"), ca.SX.sym("x"), ca.SX.sym("p")
     f = ca.Function("nan_test", [t, x, p], [p * ca.sqrt(1 - 4 * t)], ["t", "x", "p"], ["xdot"])
@@ -120,7 +105,7 @@ def test_nan_stops_the_run_in_words_and_keeps_the_samples_before(cache):
         F.run([1.0, 0.0, 0.0], [60.0, 0.0])
 
 
-def test_calls_resumed_after_the_evaluation_budget_give_the_same_numbers(cache,
+def test_calls_resumed_after_the_evaluation_budget_give_the_same_numbers(compiling,
                                                                         monkeypatch):
     """The run returns to Python every EVALUATIONS_PER_CALL evaluations (for Ctrl-C);
     resuming continues the same steps: bit-identical to one call, and the count of
@@ -145,7 +130,7 @@ def test_calls_resumed_after_the_evaluation_budget_give_the_same_numbers(cache,
 @pytest.mark.parametrize("name,kind", [("control-oriented", "acceleration"),
                                        ("complex", "acceleration"),
                                        ("control-oriented", "torque")])
-def test_closed_loop_agrees_with_idas_at_tight_tolerance(cache, name, kind):
+def test_closed_loop_agrees_with_idas_at_tight_tolerance(compiling, name, kind):
     """Both models (N = 3) and both PD laws through an offset switch: every state at
     every sample within 1e-8 of IDAS at 1e-11, the same final position to 1e-9 m."""
     params = (ControlOrientedParams if name == "control-oriented" else ComplexParams).paper(3)
@@ -164,7 +149,7 @@ def test_closed_loop_agrees_with_idas_at_tight_tolerance(cache, name, kind):
     assert np.max(np.abs(tr.u - ref.u)) < 1e-6
 
 
-def test_blown_up_coefficient_gives_the_reason_in_words(cache):
+def test_blown_up_coefficient_gives_the_reason_in_words(compiling):
     """As with IDAS: a NaN coefficient ends the run with the partial trajectory and
     the words, not a code."""
     model = make_model("control-oriented", ControlOrientedParams.paper(3))
@@ -177,7 +162,7 @@ def test_blown_up_coefficient_gives_the_reason_in_words(cache):
     assert "NaN or inf" in tr.message and "RHSFUNC" not in tr.message
 
 
-def test_it_refuses_clearly_where_it_cannot_run(cache, monkeypatch):
+def test_it_refuses_clearly_where_it_cannot_run(compiling, monkeypatch):
     model = make_model("control-oriented", ControlOrientedParams.paper(3))
     compiled.set_enabled(False)
     with pytest.raises(ValueError, match="compilation is switched off"):

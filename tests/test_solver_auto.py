@@ -81,21 +81,6 @@ def test_the_command_reports_and_records_the_solver_that_ran(tmp_path, capsys):
 needs_cc = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
 
 
-@pytest.fixture(scope="module")
-def module_cache(tmp_path_factory):
-    """One cold cache for the module: the small model's library compiled once."""
-    return tmp_path_factory.mktemp("auto") / "cache"
-
-
-@pytest.fixture
-def compiling(module_cache, monkeypatch):
-    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(module_cache))
-    monkeypatch.delenv("SNAKEOCP_CC", raising=False)
-    compiled.set_enabled(True)
-    yield module_cache
-    compiled.set_enabled(None)
-
-
 @needs_cc
 def test_auto_where_compiled_code_runs_is_dop853_as_accurate_as_idas_at_1e8(compiling):
     """Every state at every sample: DOP853 at its default 1e-5 is at least as close

@@ -85,30 +85,17 @@ def _check(rows):
     assert not bad, f"reduced error above IDAS's (point, quantity, reduced, IDAS): {bad}"
 
 
-@pytest.fixture(scope="module")
-def module_cache(tmp_path_factory):
-    """One cold cache for the module: each library is compiled once (CI's cost)."""
-    return tmp_path_factory.mktemp("sweep_reduced") / "cache"
-
-
-@pytest.fixture
-def cache(module_cache, monkeypatch):
-    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(module_cache))
-    monkeypatch.delenv("SNAKEOCP_CC", raising=False)
-    yield module_cache
-
-
-def test_the_centre_is_within_idas_error(cache):
+def test_the_centre_is_within_idas_error(shared_cache):
     """The benchmark's centre gait, complex model: every quantity within IDAS's error."""
     _check(record_errors([CENTRE]))
 
 
-def test_the_corners_are_within_idas_error(cache):
+def test_the_corners_are_within_idas_error(shared_cache):
     """The eight corners of the benchmark sweep's range, complex model."""
     _check(record_errors(CORNERS))
 
 
-def test_two_formulations_agree(cache):
+def test_two_formulations_agree(shared_cache):
     """The body states with the joints in closed form (DOP853 at 1e-11) against
     the full DAE (IDAS at 1e-11): the same records to 1e-8 (1 + |value|) (measured
     on 64 gaits: mean speed within 3.7e-11 m/s, powers within 5.4e-10 W)."""
@@ -122,21 +109,21 @@ def test_two_formulations_agree(cache):
 
 
 @pytest.mark.slow
-def test_quadratic_drag_is_within_idas_error(cache):
+def test_quadratic_drag_is_within_idas_error(shared_cache):
     """The complex model with [1]'s quadratic drag (|v| v is not smooth): the
     centre gait, where DOP853 at the sweep's own tolerance was not."""
     _check(record_errors([CENTRE, CORNERS[0], CORNERS[-1]], options={"quadratic_drag": True}))
 
 
 @pytest.mark.slow
-def test_the_control_oriented_model_is_within_idas_error(cache):
+def test_the_control_oriented_model_is_within_idas_error(shared_cache):
     """Two corners and the centre on the control-oriented model (the joints are
     state entries there: the same body coordinates up to a permutation)."""
     _check(record_errors([(0.01, 60, 10), (0.1, 180, 80), (0.05, 120, 40)],
                          "control-oriented"))
 
 
-def test_a_failure_is_a_record_in_words(cache, monkeypatch):
+def test_a_failure_is_a_record_in_words(shared_cache, monkeypatch):
     """The integrator's failure becomes the failed record of today's path: status
     "failed", NaN metrics and the reason in words with the time it stopped."""
     monkeypatch.setattr(reduced_evaluator, "MAX_STEPS", 1)
@@ -152,7 +139,7 @@ def test_a_failure_is_a_record_in_words(cache, monkeypatch):
     assert "took more than max_steps = 1 steps" in out["reason"], out["reason"]
 
 
-def test_ctrl_c_stops_the_sweep(cache, monkeypatch):
+def test_ctrl_c_stops_the_sweep(shared_cache, monkeypatch):
     """An interrupted integration raises (a KeyboardInterrupt), as today's path
     does, instead of becoming a failed record."""
 
