@@ -169,18 +169,20 @@ def run(args) -> int:
                start_position=list(args.start_position),
                start_heading_deg=args.start_heading_deg,
                settings=res.settings.to_dict(), wall_time=time.perf_counter() - t0)
-    if schedule is not None:
-        out["schedule"] = schedule
-    write_run_result(res, out, args.out)
-    if args.json:
-        emit_json(out)
-    else:
-        info(f"solve time median {out['median_solve_time'] * 1e3:.2f} ms, p95 "
-             f"{out['p95_solve_time'] * 1e3:.2f} ms; failures {out['failures']} of "
-             f"{out['steps']}; mean forward velocity (last 60 s) "
-             f"{out['mean_forward_velocity_last_60s']:.4f} m/s, mean power "
-             f"{out['mean_power_last_60s']:.4f} W")
-    return 0 if res.success else 1
+    return _finish(args, res, out, schedule, _acceleration_line)
+
+
+def _acceleration_line(out: dict) -> str:
+    """The human line of an acceleration run: solve times, failures, speed, power.
+
+    Args:
+        out: the run's JSON object.
+    """
+    return (f"solve time median {out['median_solve_time'] * 1e3:.2f} ms, p95 "
+            f"{out['p95_solve_time'] * 1e3:.2f} ms; failures {out['failures']} of "
+            f"{out['steps']}; mean forward velocity (last 60 s) "
+            f"{out['mean_forward_velocity_last_60s']:.4f} m/s, mean power "
+            f"{out['mean_power_last_60s']:.4f} W")
 
 
 def _run_gait(args) -> int:
@@ -225,15 +227,37 @@ def _run_gait(args) -> int:
                start_heading_deg=args.start_heading_deg, settings=settings.to_dict(),
                final_gait=res.info["final_gait"], holds=res.info["holds"],
                probes=res.info["probes"], wall_time=time.perf_counter() - t0)
+    return _finish(args, res, out, schedule, _gait_line)
+
+
+def _gait_line(out: dict) -> str:
+    """The human line of a gait run: speed, power, failures.
+
+    Args:
+        out: the run's JSON object.
+    """
+    return (f"mean forward velocity (last 60 s) {out['mean_forward_velocity_last_60s']:.4f} "
+            f"m/s, mean power {out['mean_power_last_60s']:.4f} W; failures "
+            f"{out['failures']} of {out['steps']}")
+
+
+def _finish(args, res, out: dict, schedule, line) -> int:
+    """Write the result, print it (JSON, or the human line) and give the exit code.
+
+    Args:
+        args: the parsed arguments (``out``, ``json``).
+        res: the MPC result.
+        out: the run's JSON object.
+        schedule: the schedule record, or None.
+        line: ``out -> str``, the human line (built only without ``--json``).
+    """
     if schedule is not None:
         out["schedule"] = schedule
     write_run_result(res, out, args.out)
     if args.json:
         emit_json(out)
     else:
-        info(f"mean forward velocity (last 60 s) {out['mean_forward_velocity_last_60s']:.4f} "
-             f"m/s, mean power {out['mean_power_last_60s']:.4f} W; failures "
-             f"{out['failures']} of {out['steps']}")
+        info(line(out))
     return 0 if res.success else 1
 
 
