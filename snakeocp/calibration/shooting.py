@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..closedloop import body_vector_field, full_state, joint_and_body_indices, joint_motion
+from ..closedloop import (body_vector_field, full_state, joint_and_body_indices, joint_motion,
+                          rk4_body_step)
 from ..models.base import Model
 from .data import GaitRun
 from .derivatives import ShootingDerivatives, sparse_matrix
@@ -86,12 +87,7 @@ def rk4_step_function(model: Model, substeps: int, name: str = "rk4_step") -> ca
     dt = h / substeps
     se = s
     for m in range(substeps):
-        j0, j1, j2 = jt[2 * m], jt[2 * m + 1], jt[2 * m + 2]
-        k1 = f(se, j0, p)
-        k2 = f(se + dt / 2 * k1, j1, p)
-        k3 = f(se + dt / 2 * k2, j1, p)
-        k4 = f(se + dt * k3, j2, p)
-        se = se + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        se = rk4_body_step(f, se, jt[2 * m], jt[2 * m + 1], jt[2 * m + 2], p, dt)
     return ca.Function(name, [s, ju, k, h, p], [se], ["s", "ju", "k", "h", "p"], ["sf"])
 
 

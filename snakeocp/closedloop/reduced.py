@@ -86,6 +86,26 @@ def body_vector_field(model: Model) -> ca.Function:
     return model.cached(("reduced_body_field",), lambda: _build_body_vector_field(model))
 
 
+def rk4_body_step(f, s, j0, jm, j1, p, h):
+    """One classical RK4 step of ``sdot = f(s, j, p)`` (:func:`body_vector_field`)
+    over ``h``, with the joint motion known at the step's start, middle and end.
+
+    Args:
+        f: the body vector field.
+        s: the body states at the start.
+        j0: the joint motion ``[phi; phi_dot; phi_ddot]`` at the start.
+        jm: the same at the middle.
+        j1: the same at the end.
+        p: the coefficient vector.
+        h: the step [s].
+    """
+    k1 = f(s, j0, p)
+    k2 = f(s + h / 2 * k1, jm, p)
+    k3 = f(s + h / 2 * k2, jm, p)
+    k4 = f(s + h * k3, j1, p)
+    return s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def _build_body_vector_field(model: Model) -> ca.Function:
     J, R = joint_and_body_indices(model)
     nu = model.n_u

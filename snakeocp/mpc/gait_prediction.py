@@ -46,7 +46,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from ..closedloop import body_vector_field, full_state, joint_and_body_indices
+from ..closedloop import body_vector_field, full_state, joint_and_body_indices, rk4_body_step
 from ..gaits import JointPD, amplitude_profile
 from ..models.base import Model
 from .problem import SPEED_POWER_BUDGET, MpcLimits
@@ -311,13 +311,8 @@ def _build_prediction(model: Model, settings: GaitMpcSettings) -> ca.Function:
 
     v = [forward(s, js[0])]
     for i in range(n):
-        j0, jm, j1 = js[2 * i], js[2 * i + 1], js[2 * i + 2]
-        k1 = f(s, j0, p)
-        k2 = f(s + h / 2 * k1, jm, p)
-        k3 = f(s + h / 2 * k2, jm, p)
-        k4 = f(s + h * k3, j1, p)
-        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        v.append(forward(s, j1))
+        s = rk4_body_step(f, s, js[2 * i], js[2 * i + 1], js[2 * i + 2], p, h)
+        v.append(forward(s, js[2 * i + 2]))
     wts = np.full(n + 1, 1.0 / n)
     wts[[0, -1]] /= 2                                    # trapezoid over the nodes
     vhat = sum(float(c) * vi for c, vi in zip(wts, v))
