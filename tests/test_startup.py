@@ -150,9 +150,9 @@ HEAVY = ("matplotlib", "xarray", "scipy", "dask", "control", "pandas", "netCDF4"
          "importlib.metadata", "numpy.ma")
 
 
-def test_no_command_imports_plots_frames_or_scipy_to_start():
-    """What each command's parser needs (``snakeocp COMMAND --help``, all commands in
-    one process, in order): none of HEAVY for any command."""
+def _modules_after_each_help() -> dict:
+    """``{command: sorted sys.modules}`` after ``snakeocp COMMAND --help``, every
+    command in order in one fresh process (so each list includes the earlier ones')."""
     import json
     import subprocess
     import sys
@@ -172,7 +172,13 @@ def test_no_command_imports_plots_frames_or_scipy_to_start():
             "print(json.dumps(loaded))\n")
     out = subprocess.run([sys.executable, "-c", code, json.dumps(COMMANDS)],
                          capture_output=True, text=True, check=True).stdout
-    for name, modules in json.loads(out).items():
+    return json.loads(out)
+
+
+def test_no_command_imports_plots_frames_or_scipy_to_start():
+    """What each command's parser needs (``snakeocp COMMAND --help``, all commands in
+    one process, in order): none of HEAVY for any command."""
+    for name, modules in _modules_after_each_help().items():
         assert not set(modules) & set(HEAVY), (name, set(modules) & set(HEAVY))
 
 
@@ -233,11 +239,8 @@ def test_help_is_laid_out_as_argparse_does_without_importing_shutil(monkeypatch)
     so every help text is argparse's own, and no command's parser imports shutil
     (2 ms a run) to find it."""
     import argparse
-    import json
-    import subprocess
-    import sys
 
-    from snakeocp.cli import COMMANDS, build_parser
+    from snakeocp.cli import build_parser
 
     monkeypatch.setenv("COLUMNS", "61")
     parser = build_parser()
@@ -245,15 +248,5 @@ def test_help_is_laid_out_as_argparse_does_without_importing_shutil(monkeypatch)
         ours = sub.format_help()
         sub.formatter_class = argparse.HelpFormatter
         assert ours == sub.format_help(), name
-    code = ("import contextlib, io, json, sys\n"
-            "from snakeocp.cli import main\n"
-            "for name in json.loads(sys.argv[1]):\n"
-            "    with contextlib.redirect_stdout(io.StringIO()):\n"
-            "        try:\n"
-            "            main([name, '--help'])\n"
-            "        except SystemExit:\n"
-            "            pass\n"
-            "print('shutil' in sys.modules)\n")
-    out = subprocess.run([sys.executable, "-c", code, json.dumps(COMMANDS)],
-                         capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "False"
+    for name, modules in _modules_after_each_help().items():
+        assert "shutil" not in modules, name
