@@ -43,18 +43,30 @@ import textwrap
 import time
 from pathlib import Path
 
-SWEEP = textwrap.dedent("""
-    import json, sys, tempfile, time
-    from pathlib import Path
+def sweep_spec(n_per_axis: int):
+    """The benchmark sweep (also ``run.py``'s): complex model, N = 10, ``n_per_axis``
+    values each of alpha 5-40 deg, omega 60-180 deg/s, beta 10-80 deg, 5 periods a
+    gait, the last 2 averaged, 20 samples a period."""
     import numpy as np
-    from snakeocp.sweeps import SweepSpec, run_sweep
-    n = int(sys.argv[1])
-    spec = SweepSpec(model="complex",
+
+    from snakeocp.sweeps import SweepSpec
+
+    n = n_per_axis
+    return SweepSpec(model="complex",
                      grid={"alpha": np.radians(np.linspace(5, 40, n)).tolist(),
                            "omega": np.radians(np.linspace(60, 180, n)).tolist(),
                            "beta": np.radians(np.linspace(10, 80, n)).tolist()},
                      base={"n_links": 10}, periods=5, average_periods=2,
                      samples_per_period=20)
+
+
+SWEEP = f"import sys\nsys.path.insert(0, {str(Path(__file__).resolve().parent)!r})\n" + \
+    textwrap.dedent("""
+    import json, sys, tempfile, time
+    from pathlib import Path
+    from hotpaths import sweep_spec
+    from snakeocp.sweeps import run_sweep
+    spec = sweep_spec(int(sys.argv[1]))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         run = run_sweep(spec, Path(tmp) / "s.jsonl", workers=1)

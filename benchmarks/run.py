@@ -433,14 +433,10 @@ def _cpu_seconds() -> float:
 
 
 def bench_sweep(n_per_axis, workers_list):
-    from snakeocp.sweeps import SweepSpec, run_sweep
+    from hotpaths import sweep_spec
+    from snakeocp.sweeps import run_sweep
 
-    spec = SweepSpec(model="complex",
-                     grid={"alpha": np.radians(np.linspace(5, 40, n_per_axis)).tolist(),
-                           "omega": np.radians(np.linspace(60, 180, n_per_axis)).tolist(),
-                           "beta": np.radians(np.linspace(10, 80, n_per_axis)).tolist()},
-                     base={"n_links": 10}, periods=5, average_periods=2,
-                     samples_per_period=20)
+    spec = sweep_spec(n_per_axis)
     out = {"gaits": spec.n_points, "model": "complex", "n_links": 10,
            "periods_per_gait": 5, "samples_per_period": 20, "rtol": spec.rtol}
     rates = {}
