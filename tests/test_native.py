@@ -175,6 +175,27 @@ def test_it_refuses_clearly_where_it_cannot_run(compiling, monkeypatch):
                  rtol=1e-7)
 
 
+def test_it_refuses_clearly_for_a_model_made_without_compiling(compiling, monkeypatch,
+                                                                capsys):
+    """A model made with compilation off has no stored graph to name its ODE by: the
+    refusal is still the one in words (it was "f must be a Function ..."), from the
+    API and from the command (exit 2, no traceback)."""
+    from snakeocp.cli import main
+
+    compiled.set_enabled(False)
+    model = make_model("control-oriented", ControlOrientedParams.paper(3))
+    with pytest.raises(ValueError, match="compilation is switched off"):
+        simulate(model, Gait("lateral", 0.04), timepts=[0, 1], solver="dop853")
+    assert main(["simulate", "--no-compile", "--model", "control-oriented", "--links", "3",
+                 "--solver", "dop853", "--t-final", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "compilation is switched off" in err and "Traceback" not in err, err
+    compiled.set_enabled(True)
+    monkeypatch.setenv("SNAKEOCP_CC", "no-such-compiler-here")
+    with pytest.raises(compiled.NativeSolverUnavailable, match="no C compiler"):
+        simulate(model, Gait("lateral", 0.04), timepts=[0, 1], solver="dop853")
+
+
 _INTERRUPTED_DOP853 = r"""
 import json, sys
 import numpy as np

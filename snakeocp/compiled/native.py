@@ -244,9 +244,6 @@ _BY_KNOWN: dict[tuple, tuple] = {}
 def _library(name: str, f: ca.Function) -> ctypes.CDLL:
     """The compiled library of ``f`` with the integrator, from the cache (built when
     missing), loaded once per process."""
-    why = _unavailable()            # asked first: compilation may be switched off since
-    if why:
-        raise NativeSolverUnavailable(why)
     hit = _BY_FUNCTION.get(id(f))
     if hit is not None and hit[0] is f:
         return hit[1]
@@ -260,9 +257,6 @@ def _library(name: str, f: ca.Function) -> ctypes.CDLL:
 def _known_library(name: str, make, known_as: str) -> tuple:
     """``(library, n_x, n_p)`` of the ODE ``make()`` builds, named ``known_as``; not
     built when its record (``NAME_dop853-TAG.serial``: digest, sizes) and library are."""
-    why = _unavailable()
-    if why:
-        raise NativeSolverUnavailable(why)
     folder = cache_dir()
     where = (name, known_as, str(folder), compiler())    # a process may change either
     hit = _BY_KNOWN.get(where)
@@ -414,9 +408,9 @@ def ode_integrator(name: str, f, grid, rtol: float, atol: float, max_steps: int,
     Args:
         name: the cache entry's name (the library is ``NAME_dop853-KEY.so``).
         f: a CasADi Function of ``(t, x, p)`` (scalar, column, column) with one
-            output, ``xdot`` (same size as ``x``); with ``known_as``, also a
-            callable of no arguments that returns it (called only when the
-            library or its record has to be made).
+            output, ``xdot`` (same size as ``x``), or a callable of no arguments
+            that returns it (with ``known_as``, called only when the library or
+            its record has to be made).
         grid: output times, strictly increasing, in (0, t_end]; the run ends at
             the last.
         rtol, atol: tolerances of the error test.
@@ -433,11 +427,14 @@ def ode_integrator(name: str, f, grid, rtol: float, atol: float, max_steps: int,
             the build failed (a ValueError: the message says which and what to
             use instead).
     """
+    why = _unavailable()        # asked first, on every call: compilation may be switched
+    if why:                     # off since, and nothing is built where it cannot run
+        raise NativeSolverUnavailable(why)
+    make = (lambda: f) if isinstance(f, ca.Function) or not callable(f) else f
     if known_as is not None:
-        make = (lambda: f) if isinstance(f, ca.Function) else f
         lib, n_x, n_p = _known_library(name, make, known_as)
         return NativeIntegrator(lib, n_x, n_p, grid, rtol, atol, max_steps)
-    f = _checked(f)
+    f = _checked(make())
     return NativeIntegrator(_library(name, f), f.nnz_in(1), f.nnz_in(2), grid, rtol, atol,
                             max_steps)
 
