@@ -15,24 +15,7 @@ from __future__ import annotations
 import math
 
 __all__ = ["load_schedule_arg", "load_schedule_file", "scheduled_gait", "scheduled_point",
-           "scheduled_predictor", "warn_turn_drag_unapplied"]
-
-
-def warn_turn_drag_unapplied(sc, command: str) -> None:
-    """Warn (a UserWarning, so the JSON's ``warnings`` has it) when the schedule's
-    offset-dependent c_t (its ``turn_drag``) is not applied by ``command``.
-
-    Args:
-        sc: the :class:`~snakeocp.calibration.schedule.ScheduledCoefficients`.
-        command: the command, for the message.
-    """
-    import warnings
-
-    if sc.turn_drag:
-        warnings.warn(f"{command}: the gait schedule's turn drag (c_t (1 + kappa "
-                      f"(phi_0/alpha)^2), kappa = {sc.turn_drag:.4g}) is not applied here: "
-                      f"the control-oriented model keeps the straight-swimming c_t, so in a "
-                      f"turn it is faster than the calibrated one", UserWarning, stacklevel=2)
+           "scheduled_predictor"]
 
 
 def load_schedule_file(path):
@@ -165,7 +148,6 @@ def scheduled_predictor(schedule, gait, n_links, kp=200.0, kd=50.0):
     point = GaitPoint(gait.pattern, gait.amplitude, gait.frequency, gait.phase_shift)
     warn_all(check_schedule(schedule, point, n_links=n_links, kp=kp, kd=kd))
     sc = schedule.coefficients(point, warn=False)
-    warn_turn_drag_unapplied(sc, "mpc")
     info(f"gait schedule: {gait.pattern} alpha = {math.degrees(gait.amplitude):.4g} deg, "
          f"omega = {math.degrees(gait.frequency):.4g} deg/s, beta = "
          f"{math.degrees(gait.phase_shift):.4g} deg -> k = {sc.amplitude_map:.6g} m/rad")

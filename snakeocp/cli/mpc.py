@@ -160,7 +160,7 @@ def run(args) -> int:
                   plant_params=plant.default_params, predictor_params=pred.default_params,
                   start_position=tuple(args.start_position),
                   start_heading=math.radians(args.start_heading_deg), path=path,
-                  raise_on_failure=False)
+                  turn_drag=_turn_drag(schedule), raise_on_failure=False)
     _check_validity(plant, pred, res.trajectory, scheduled=schedule is not None)
     out = res.summary()
     out.update(plant=plant.name, objective=args.objective, nlp_solver=args.nlp_solver,
@@ -218,7 +218,7 @@ def _run_gait(args) -> int:
                        predictor_params=pred.default_params,
                        start_position=tuple(args.start_position),
                        start_heading=math.radians(args.start_heading_deg),
-                       raise_on_failure=False)
+                       turn_drag=_turn_drag(schedule), raise_on_failure=False)
     _check_validity(plant, pred, res.trajectory, scheduled=schedule is not None)
     out = res.summary()
     out.update(plant=plant.name, objective="speed", decision="gait", nlp_solver="ipopt",
@@ -268,9 +268,10 @@ def _predictor(args, current, gait):
     predictor runs the coefficients the schedule gives at the commanded ``gait``,
     and its joints take the scheduled amplitude map as their equivalence to the
     plant's joint angles (the state map, the gait's shape, the joint limits and the
-    power map all convert through it). The schedule's power factor is reported, not
-    used: the MPC's budget is already in the plant's watts through the power map it
-    fits on the plant (docs/mpc.md)."""
+    power map all convert through it), and its turn drag acts at the planned offset
+    (``run_mpc``'s and ``run_gait_mpc``'s ``turn_drag``). The schedule's power factor
+    is reported, not used: the MPC's budget is already in the plant's watts through
+    the power map it fits on the plant (docs/mpc.md)."""
     import dataclasses
 
     from ..models import make_model
@@ -290,6 +291,16 @@ def _predictor(args, current, gait):
     details["power_factor_note"] = ("the budget is in the plant's watts through the MPC's "
                                     "power map fitted on the plant")
     return pred, details
+
+
+def _turn_drag(schedule) -> float:
+    """The schedule's turn drag kappa, which the prediction applies at its planned
+    offset (0 without a schedule).
+
+    Args:
+        schedule: the JSON ``schedule`` entry of :func:`_predictor`, or None.
+    """
+    return 0.0 if schedule is None else float(schedule["turn_drag"])
 
 
 def _check_validity(plant, pred, traj, scheduled: bool) -> None:

@@ -126,7 +126,8 @@ def plant_gait_gradient(plant: Model, theta, x, phase: float, pp,
 def run_gait_mpc(plant: Model, predictor: Model, settings: GaitMpcSettings, *,
                  t_final: float, gait: Gait, plant_params=None, predictor_params=None,
                  x0=None, start_position=(0.0, 1.97), start_heading=math.radians(-88.3),
-                 progress=None, raise_on_failure: bool = RAISE_ON_FAILURE) -> MpcResult:
+                 progress=None, turn_drag: float = 0.0,
+                 raise_on_failure: bool = RAISE_ON_FAILURE) -> MpcResult:
     """Run the economic MPC over the gait parameters on ``plant`` for ``t_final``
     seconds, starting from ``gait`` (lateral undulation, revolute-equivalent).
 
@@ -142,6 +143,9 @@ def run_gait_mpc(plant: Model, predictor: Model, settings: GaitMpcSettings, *,
         start_position: CM position at t = 0 [m].
         start_heading: heading at t = 0 [rad].
         progress: called as ``progress(t, t_final)`` after each update.
+        turn_drag: a gait schedule's turn drag kappa (>= 0) of ``predictor_params``,
+            applied at the planned offset
+            (:func:`~snakeocp.mpc.gait_prediction.gait_prediction`); 0: none.
         raise_on_failure: raise :class:`~snakeocp.mpc.MpcError` when the plant's
             integrator fails.
     """
@@ -156,7 +160,7 @@ def run_gait_mpc(plant: Model, predictor: Model, settings: GaitMpcSettings, *,
     x = start_state(plant, start_position, start_heading) if x0 is None else \
         np.asarray(x0, dtype=float).ravel()
     loop = _GaitLoop(plant, predictor, settings, pp, predictor.params_vector(predictor_params),
-                     gait)
+                     gait, turn_drag)
     status, message = loop.run(x, t_final, progress)
     result = loop.result(status, message)
     return check_result(result, raise_on_failure, MpcError)
@@ -165,7 +169,7 @@ def run_gait_mpc(plant: Model, predictor: Model, settings: GaitMpcSettings, *,
 class _GaitLoop:
     """The loop's state (see the module docstring)."""
 
-    def __init__(self, plant, predictor, settings, pp, pq, gait):
+    def __init__(self, plant, predictor, settings, pp, pq, gait, turn_drag):
         self.plant, self.predictor, self.settings, self.pp = plant, predictor, settings, pp
         self.theta = np.array([gait.amplitude, gait.frequency, gait.phase_shift,
                                gait.offset.value(0.0)])
@@ -179,11 +183,11 @@ class _GaitLoop:
         nq = predictor.n_q
         self.i_joint = (J, [nq + i for i in J])
         self.i_body = R + [nq + i for i in R]
-        self.predict = gait_prediction(predictor, settings)
+        self.predict = gait_prediction(predictor, settings, turn_drag)
         th, Pv = ca.MX.sym("theta", 4), ca.MX.sym("P", lay["size"].stop)
         self.d_predict = ca.Function("gait_prediction_jac", [th, Pv],
                                      [ca.jacobian(e, th) for e in self.predict(th, Pv)])
-        self.solver = ca.nlpsol("gait_mpc", "ipopt", gait_nlp(predictor, settings),
+        self.solver = ca.nlpsol("gait_mpc", "ipopt", gait_nlp(predictor, settings, turn_drag),
                                 {"ipopt": {"tol": settings.tol, "print_level": 0, "sb": "yes",
                                            "max_iter": 200},
                                  "print_time": False, "error_on_fail": False})

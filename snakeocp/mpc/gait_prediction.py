@@ -50,6 +50,7 @@ from ..closedloop import body_vector_field, full_state, joint_and_body_indices, 
 from ..gaits import JointPD, amplitude_profile
 from ..models.base import Model
 from .problem import SPEED_POWER_BUDGET, MpcLimits
+from .transcription import turn_drag_coefficients
 
 __all__ = ["GaitMpcSettings", "gait_parameter_layout", "gait_prediction", "gait_nlp",
            "GAIT_PARAMETERS"]
@@ -279,7 +280,8 @@ def _joint_motion(model, settings, theta, Pv, lay, tau, Phi):
     return ca.vertcat(r - e, rd - ed, rdd - edd)
 
 
-def gait_prediction(model: Model, settings: GaitMpcSettings) -> ca.Function:
+def gait_prediction(model: Model, settings: GaitMpcSettings,
+                    turn_drag: float = 0.0) -> ca.Function:
     """``(theta, P) -> (vhat, Phat)``: the predicted mean forward velocity [m/s] and
     mean squared joint speed [model's joint unit^2 / s^2] over the horizon under
     the gait ``theta`` (lateral undulation) and the joint PD, from the state in
@@ -288,12 +290,22 @@ def gait_prediction(model: Model, settings: GaitMpcSettings) -> ca.Function:
     Args:
         model: the prediction model (the control-oriented model).
         settings: horizon, RK4 step, PD gains.
+        turn_drag: a gait schedule's turn drag kappa (>= 0) of the coefficients in
+            ``P``: the prediction runs ``c_t (1 + kappa (phi_0/alpha)^2)`` (c_n raised
+            by the same) at the planned ``theta``, as ``simulate --params`` runs that
+            gait (:func:`~snakeocp.mpc.transcription.turn_drag_coefficients`); 0:
+            none (the graph without it).
     """
+    turn_drag = float(turn_drag)
+    if not (math.isfinite(turn_drag) and turn_drag >= 0):
+        raise ValueError(f"turn_drag (kappa) must be >= 0, got {turn_drag!r}")
     key = ("gait_mpc_prediction", settings.n_steps, settings.horizon, settings.controller)
-    return model.cached(key, lambda: _build_prediction(model, settings))
+    return model.cached(key + ((turn_drag,) if turn_drag else ()),
+                        lambda: _build_prediction(model, settings, turn_drag))
 
 
-def _build_prediction(model: Model, settings: GaitMpcSettings) -> ca.Function:
+def _build_prediction(model: Model, settings: GaitMpcSettings,
+                      turn_drag: float) -> ca.Function:
     lay = gait_parameter_layout(model)
     theta = ca.SX.sym("theta", 4)
     Pv = ca.SX.sym("P", lay["size"].stop)
@@ -303,6 +315,8 @@ def _build_prediction(model: Model, settings: GaitMpcSettings) -> ca.Function:
     js = [_joint_motion(model, settings, theta, Pv, lay, t, Phi[i]) for i, t in enumerate(taus)]
     f = body_vector_field(model)
     p, nu = Pv[lay["p"]], model.n_u
+    if turn_drag:           # the offset's c_t, held over the horizon as theta is
+        p = turn_drag_coefficients(model, p, turn_drag, theta[3], theta[0])
     s = Pv[lay["s0"]]
 
     def forward(s, j):
@@ -322,7 +336,7 @@ def _build_prediction(model: Model, settings: GaitMpcSettings) -> ca.Function:
                        ["vhat", "phat"])
 
 
-def gait_nlp(model: Model, settings: GaitMpcSettings) -> dict:
+def gait_nlp(model: Model, settings: GaitMpcSettings, turn_drag: float = 0.0) -> dict:
     """The NLP ``{"x": theta, "p": P, "f", "g"}`` of one update (module docstring):
     maximise the modified speed under the modified power budget, with the proximal
     term; ``g = [P(theta) - budget, alpha w_max + phi_0, alpha w_max - phi_0,
@@ -331,11 +345,12 @@ def gait_nlp(model: Model, settings: GaitMpcSettings) -> dict:
     Args:
         model: the prediction model.
         settings: the controller's settings.
+        turn_drag: the coefficients' turn drag kappa (:func:`gait_prediction`).
     """
     lay = gait_parameter_layout(model)
     theta = ca.SX.sym("theta", 4)
     Pv = ca.SX.sym("P", lay["size"].stop)
-    vhat, phat = gait_prediction(model, settings)(theta, Pv)
+    vhat, phat = gait_prediction(model, settings, turn_drag)(theta, Pv)
     d = theta - Pv[lay["theta_k"]]
 
     def modified(m, g, yhat, yhat_k, dyhat_k, r):

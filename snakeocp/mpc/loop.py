@@ -97,18 +97,18 @@ def initial_plan(tr: Transcription, model: Model, settings: MpcSettings, x0, P,
         model: the prediction model.
         settings: the controller's settings.
         x0: the predicted initial state.
-        P: the parameter vector (its ``t0`` and ``p`` are used).
+        P: the parameter vector (its ``t0`` and ``p`` are used, and with a turn
+            drag its ``gait`` and ``turn_drag``).
         gait: the gait to roll out (revolute-equivalent amplitude).
     """
     lay = tr.layout
-    p = P[lay["p"]]
     t0 = float(P[lay["t0"]][0])
     a_max = settings.limits.joint_acceleration * model.joint.per_radian
     Z = [np.concatenate([x0, [0.0]])]
     A = []
     for j in range(tr.n_stages):
         A.append(_gait_pd(model, Z[-1][:model.n_x], t0 + j * settings.dt, gait, a_max))
-        Z.append(np.array(tr.stage(Z[-1], A[-1], p)).ravel())
+        Z.append(tr.step(Z[-1], A[-1], t0 + j * settings.dt, P))
     return tr.join(np.array(Z), np.array(A))
 
 
@@ -123,7 +123,7 @@ def _shift(tr: Transcription, w: np.ndarray, model: Model, settings: MpcSettings
     t_end = float(P[lay["t0"]][0]) + (tr.n_stages - 1) * settings.dt
     a_max = settings.limits.joint_acceleration * model.joint.per_radian
     a_new = _gait_pd(model, Z[-1][:model.n_x], t_end, gait, a_max)
-    z_new = np.array(tr.stage(Z[-1], a_new, P[lay["p"]])).ravel()
+    z_new = tr.step(Z[-1], a_new, t_end, P)
     Z = np.vstack([Z[1:], z_new[None, :]])
     A = np.vstack([A[1:], a_new[None, :]])
     Z[:, -1] -= Z[0, -1]
@@ -148,7 +148,7 @@ def run_mpc(plant: Model, predictor: Model, settings: MpcSettings, *, t_final: f
             plant_params=None, predictor_params=None, x0=None, start_position=(0.0, 1.97),
             start_heading: float = math.radians(-88.3), path=None,
             gait: Gait = RAM2016_GAIT, samples: int = 5, progress=None,
-            raise_on_failure: bool = RAISE_ON_FAILURE) -> MpcResult:
+            turn_drag: float = 0.0, raise_on_failure: bool = RAISE_ON_FAILURE) -> MpcResult:
     """Run the receding-horizon controller on ``plant`` for ``t_final`` seconds.
 
     Args:
@@ -172,6 +172,12 @@ def run_mpc(plant: Model, predictor: Model, settings: MpcSettings, *, t_final: f
             first plan), revolute-equivalent.
         samples: plant output points per control step.
         progress: called as ``progress(t, t_final)`` after each step.
+        turn_drag: a gait schedule's turn drag kappa (>= 0) of ``predictor_params``:
+            each stage predicts with ``c_t (1 + kappa (m/alpha)^2)`` (c_n raised by
+            the same), ``m`` the plan's joint offset from ``gait``'s wave at the
+            stage's start and alpha ``gait``'s amplitude, as ``simulate --params``
+            runs an offset (:func:`~snakeocp.mpc.transcription.turn_drag_coefficients`);
+            0: none (the NLP without it).
         raise_on_failure: raise :class:`MpcError` when the plant's integrator fails.
     """
     from ..guidance import Path, start_state
@@ -181,13 +187,15 @@ def run_mpc(plant: Model, predictor: Model, settings: MpcSettings, *, t_final: f
     if predictor.planar.heading is None:
         raise ValueError("the prediction model must have its heading as a state (the "
                          f"control-oriented model); {predictor.name!r} has none")
+    if not (math.isfinite(turn_drag) and turn_drag >= 0):
+        raise ValueError(f"turn_drag (kappa) must be >= 0, got {turn_drag!r}")
     path = path or Path.straight()
     pp = plant.params_vector(plant_params)
     x = start_state(plant, start_position, start_heading) if x0 is None else \
         np.asarray(x0, dtype=float).ravel()
     settings = _resolve_power(plant, predictor, settings, pp, gait)
     loop = _Loop(plant, predictor, settings, pp, predictor.params_vector(predictor_params),
-                 path, gait, samples)
+                 path, gait, samples, float(turn_drag))
     status, message = loop.run(x, int(round(t_final / settings.dt)), t_final, progress)
     result = _result(plant, pp, np.array(loop.ts), np.array(loop.xs), np.array(loop.cmds),
                      samples, path, settings, gait, loop, status, message)
@@ -197,10 +205,10 @@ def run_mpc(plant: Model, predictor: Model, settings: MpcSettings, *, t_final: f
 class _Loop:
     """The receding-horizon loop's state (see the module docstring)."""
 
-    def __init__(self, plant, predictor, settings, pp, pq, path, gait, samples):
+    def __init__(self, plant, predictor, settings, pp, pq, path, gait, samples, turn_drag):
         self.plant, self.predictor, self.settings = plant, predictor, settings
         self.pp, self.gait, self.samples = pp, gait, samples
-        self.tr = tr = transcribe(predictor, settings)
+        self.tr = tr = transcribe(predictor, settings, turn_drag=turn_drag > 0)
         self.solver = PredictionSolver(tr, settings)
         self.estimate = state_map(plant, predictor)
         self.to_plant = command_map(plant, predictor)
@@ -215,6 +223,8 @@ class _Loop:
         P[lay["weights"]] = settings.weights.vector()
         P[lay["energy_budget"]], P[lay["stage_power"]] = power_parameters(
             settings, settings.power_scale)
+        if turn_drag > 0:
+            P[lay["turn_drag"]] = turn_drag
         self.ts, self.xs, self.cmds = [0.0], [], []
         self.steps = {k: [] for k in ("step_times", "wall", "cpu", "iters", "solved")}
         self.plan, self.lam = None, None

@@ -34,10 +34,11 @@ from ..gaits import Gait, amplitude_profile
 from ..models.base import Model
 from .problem import MpcSettings
 
-__all__ = ["Transcription", "transcribe", "parameter_layout", "stage_dynamics"]
+__all__ = ["Transcription", "transcribe", "parameter_layout", "stage_dynamics",
+           "turn_drag_coefficients"]
 
 
-def parameter_layout(model: Model) -> dict[str, slice]:
+def parameter_layout(model: Model, turn_drag: bool = False) -> dict[str, slice]:
     """Where each part sits in the NLP's parameter vector.
 
     ``x_init`` (n_x), ``p`` (the model's coefficients), ``t0`` [s], ``path``
@@ -45,14 +46,17 @@ def parameter_layout(model: Model) -> dict[str, slice]:
     (alpha in the model's joint unit), ``weights`` (:meth:`MpcWeights.vector`),
     ``energy_budget`` (the bound on ``E_K``: power budget / power_scale * horizon),
     ``stage_power`` (the bound on ``|phi'|^2`` at every node ``k >= 1``:
-    ``power_peak`` * power budget / power_scale), see :func:`power_parameters`.
+    ``power_peak`` * power budget / power_scale), see :func:`power_parameters`;
+    with a turn drag, last, ``turn_drag`` (a gait schedule's kappa, see
+    :func:`turn_drag_coefficients`).
 
     Args:
         model: the prediction model.
+        turn_drag: whether the prediction's c_t depends on the planned offset.
     """
     sizes = [("x_init", model.n_x), ("p", model.n_p), ("t0", 1), ("path", 3),
              ("gait", 3 + model.n_u), ("weights", 9), ("energy_budget", 1),
-             ("stage_power", 1)]
+             ("stage_power", 1)] + ([("turn_drag", 1)] if turn_drag else [])
     out, i = {}, 0
     for name, n in sizes:
         out[name] = slice(i, i + n)
@@ -121,6 +125,31 @@ def stage_dynamics(model: Model, dt: float, substeps: int) -> ca.Function:
     return model.cached(("mpc_stage", float(dt), int(substeps)), build)
 
 
+def turn_drag_coefficients(model: Model, p, turn_drag, offset, amplitude):
+    """``p`` with a gait schedule's turn drag at the joint ``offset``: c_t becomes
+    :func:`snakeocp.calibration.turn_drag_expression` ``(c_t, kappa, offset, alpha)``
+    and c_n grows by the same increment (what ``simulate --params fitted.toml`` runs
+    at that offset, :func:`snakeocp.calibration.scheduled_run.turn_drag_params`), as
+    a CasADi column of the model's coefficients.
+
+    Args:
+        model: the prediction model (its ``param_names`` name c_t and c_n).
+        p: its coefficients (CasADi or numbers).
+        turn_drag: kappa (>= 0).
+        offset: the joint offset phi_0, in the unit of ``amplitude``.
+        amplitude: the gait's amplitude alpha (nonzero).
+    """
+    from ..calibration.scheduled_run import turn_drag_expression
+
+    names = model.param_names
+    if "c_t" not in names or "c_n" not in names:
+        raise ValueError(f"a turn drag acts on c_t and c_n; the {model.name} model has no "
+                         "such coefficients")
+    i_t, i_n = names.index("c_t"), names.index("c_n")
+    extra = turn_drag_expression(p[i_t], turn_drag, offset, amplitude) - p[i_t]
+    return ca.vertcat(*[p[i] + extra if i in (i_t, i_n) else p[i] for i in range(len(names))])
+
+
 @dataclass(frozen=True, eq=False)
 class Transcription:
     """The prediction NLP of one objective.
@@ -139,6 +168,11 @@ class Transcription:
         gauss_newton: ``(x, p, lam_f, lam_g) -> H``, the Hessian of the cost alone
             (full, symmetric), the RTI's ``hess_lag`` when
             ``MpcSettings.hessian == "gauss-newton"``.
+        coefficients: ``(x, t, P) -> p``, the coefficients of the stage that starts
+            at ``(t, x)``: the model's with a turn drag at the planned offset (the
+            mean over the joints of ``phi - phi_gait(t)``, held over the stage as
+            ``simulate`` holds an offset's c_t over its segment); None: ``P``'s
+            ``p`` itself (no turn drag).
     """
 
     nlp: dict
@@ -153,10 +187,25 @@ class Transcription:
     layout: dict
     stage: ca.Function
     gauss_newton: ca.Function
+    coefficients: ca.Function | None = None
 
     @property
     def n_w(self) -> int:
         return self.n_stages * (self.n_z + self.n_a) + self.n_z
+
+    def step(self, z, a, t: float, P) -> np.ndarray:
+        """The augmented state one stage after ``z`` under ``a`` (numbers), with the
+        stage's coefficients (:attr:`coefficients`).
+
+        Args:
+            z: the augmented state ``[x; E]`` at the stage's start.
+            a: the commanded accelerations.
+            t: the stage's start time [s].
+            P: the parameter vector.
+        """
+        p = (P[self.layout["p"]] if self.coefficients is None
+             else self.coefficients(z[:self.n_z - 1], t, P))
+        return np.array(self.stage(z, a, p)).ravel()
 
     def split(self, w) -> tuple[np.ndarray, np.ndarray]:
         """``w -> (Z (K+1, n_z), A (K, n_a))``.
@@ -196,6 +245,25 @@ def gait_vector(gait: Gait, model: Model) -> np.ndarray:
                            amplitude_profile(gait.pattern, model.n_links)])
 
 
+def _gait_wave(g, n: int, t):
+    """``(alpha, phi_gait(t))``: the gait's amplitude and joint reference (zero offset)
+    from the parameter vector's ``gait`` entries ``g``."""
+    alpha, omega, beta, prof = g[0], g[1], g[2], g[3:3 + n - 1]
+    return alpha, alpha * prof * ca.sin(omega * t + beta * ca.DM(np.arange(n - 1)))
+
+
+def _coefficient_function(model: Model, lay: dict, n_par: int) -> ca.Function:
+    """``(x, t, P) -> p`` of :attr:`Transcription.coefficients` (with a turn drag)."""
+    x = ca.SX.sym("x", model.n_x)
+    t = ca.SX.sym("t")
+    P = ca.SX.sym("P", n_par)
+    n = model.n_links
+    alpha, phi_gait = _gait_wave(P[lay["gait"]], n, t)
+    offset = ca.sum1(ca.DM(model.joint_selector) @ x[:model.n_q] - phi_gait) / (n - 1)
+    p = turn_drag_coefficients(model, P[lay["p"]], P[lay["turn_drag"]], offset, alpha)
+    return ca.Function("mpc_stage_coefficients", [x, t, P], [p], ["x", "t", "P"], ["p"])
+
+
 def _stage_cost(model: Model, settings: MpcSettings, x, a, t, P, lay, a_max):
     """The stage cost of the objective (see :class:`MpcWeights`)."""
     w = P[lay["weights"]]
@@ -205,9 +273,7 @@ def _stage_cost(model: Model, settings: MpcSettings, x, a, t, P, lay, a_max):
     theta = x[model.planar.heading]
     i = model.planar.position
     px, py = x[i], x[i + 1]
-    g = P[lay["gait"]]
-    alpha, omega, beta, prof = g[0], g[1], g[2], g[3:3 + n - 1]
-    phi_gait = alpha * prof * ca.sin(omega * t + beta * ca.DM(np.arange(n - 1)))
+    alpha, phi_gait = _gait_wave(P[lay["gait"]], n, t)
     phi = ca.DM(model.joint_selector) @ x[:model.n_q]
     # both objectives stay near the gait's wave (where the prediction model holds);
     # its mean joint offset m, which steers, has a weight of its own. The split
@@ -233,18 +299,21 @@ def _stage_cost(model: Model, settings: MpcSettings, x, a, t, P, lay, a_max):
     return cost
 
 
-def transcribe(model: Model, settings: MpcSettings) -> Transcription:
+def transcribe(model: Model, settings: MpcSettings, turn_drag: bool = False) -> Transcription:
     """Build the multiple-shooting NLP of ``settings.objective`` on ``model``.
 
     Args:
         model: the prediction model (the control-oriented model).
         settings: horizon, rate, limits, objective.
+        turn_drag: give each stage the coefficients of a gait schedule's turn drag
+            at the plan's offset (kappa in the parameter vector's ``turn_drag``,
+            :attr:`Transcription.coefficients`); False: the NLP without it.
     """
-    return model.cached(("mpc_transcription", settings.objective, settings.stages,
-                         settings.dt, settings.substeps, settings.limits,
-                         settings.periodic_terminal, bounded_nodes(settings),
-                         settings.weights.offset != settings.weights.gait),
-                        lambda: _transcribe(model, settings))
+    key = ("mpc_transcription", settings.objective, settings.stages, settings.dt,
+           settings.substeps, settings.limits, settings.periodic_terminal,
+           bounded_nodes(settings), settings.weights.offset != settings.weights.gait)
+    return model.cached(key + (("turn_drag",) if turn_drag else ()),
+                        lambda: _transcribe(model, settings, turn_drag))
 
 
 def _cost_function(model: Model, settings: MpcSettings, lay: dict, a_max: float,
@@ -260,11 +329,11 @@ def _cost_function(model: Model, settings: MpcSettings, lay: dict, a_max: float,
                        ["x", "a", "t", "P"], ["l"])
 
 
-def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
+def _transcribe(model: Model, settings: MpcSettings, turn_drag: bool) -> Transcription:
     K, dt = settings.stages, settings.dt
     nx, na = model.n_x, model.n_u
     nz = nx + 1
-    lay = parameter_layout(model)
+    lay = parameter_layout(model, turn_drag)
     n_par = lay["size"].stop
     P = ca.MX.sym("P", n_par)
     F = stage_dynamics(model, dt, settings.substeps)
@@ -277,6 +346,7 @@ def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
     w_term = P[lay["weights"]][5]
     S_joint = ca.DM(model.joint_selector)
     n_bound = bounded_nodes(settings)
+    C = _coefficient_function(model, lay, n_par) if turn_drag else None
 
     Zs = [ca.MX.sym(f"z{k}", nz) for k in range(K + 1)]
     As = [ca.MX.sym(f"a{k}", na) for k in range(K)]
@@ -284,7 +354,8 @@ def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
     cost = 0
     for k in range(K):
         w += [Zs[k], As[k]]
-        g.append(Zs[k + 1] - F(Zs[k], As[k], p))
+        p_k = p if C is None else C(Zs[k][:nx], t0 + k * dt, P)     # the stage's c_t
+        g.append(Zs[k + 1] - F(Zs[k], As[k], p_k))
         eq += [True] * nz
         if k == 0:
             g.append(Zs[0] - ca.vertcat(P[lay["x_init"]], 0))
@@ -312,8 +383,7 @@ def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
     else:
         # the terminal ingredient: a periodic joint shape
         if settings.periodic_terminal:
-            nq = model.n_q
-            S = ca.DM(model.joint_selector)
+            nq, S = model.n_q, S_joint
             x_init = P[lay["x_init"]]
             g.append(ca.vertcat(S @ (zK[:nq] - x_init[:nq]), S @ (zK[nq:nx] - x_init[nq:])))
             eq += [True] * (2 * na)
@@ -338,4 +408,4 @@ def _transcribe(model: Model, settings: MpcSettings) -> Transcription:
     ub = np.concatenate([np.tile(np.concatenate([zb, ab]), K), zb])
     ub[:nz] = np.inf          # z_0 is fixed by its equality: no bound may conflict
     return Transcription(nlp, K, nz, na, -ub, ub, np.array(lbg, float), np.array(ubg, float),
-                         eq, lay, F, gauss_newton)
+                         eq, lay, F, gauss_newton, C)
