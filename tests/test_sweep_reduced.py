@@ -3,7 +3,8 @@ against IDAS: its records may differ from today's IDAS records (the virtual
 machine, the sweep's tolerance 1e-6) by no more than IDAS's own error, measured
 against IDAS at 1e-11, per record quantity, over the benchmark sweep's range
 (alpha 5-40 deg, omega 60-180 deg/s, beta 10-80 deg: its eight corners and the
-centre).
+centre); with a current, and with a gait schedule whose turn drag acts at a
+constant offset.
 
     python tests/test_sweep_reduced.py      # the table of benchmarks/README.md
 """
@@ -35,26 +36,31 @@ CENTRE = (20, 120, 40)
 REFERENCE_ERROR, ABSOLUTE_FLOOR = 1e-9, 1e-12
 
 
-def _spec(point, rtol: float, model: str = "complex", options=None) -> SweepSpec:
-    """One gait ``(alpha, omega, beta)``: alpha in deg for revolute joints, in m for
-    prismatic ones (the control-oriented model), omega in deg/s, beta in deg."""
+def _spec(point, rtol: float, model: str = "complex", options=None, base=None,
+          schedule=None) -> SweepSpec:
+    """One gait ``(alpha, omega, beta)``: alpha in deg for revolute joints (and under
+    a gait schedule, whose alpha is the complex model's joint angle), in m for
+    prismatic ones (the control-oriented model), omega in deg/s, beta in deg;
+    ``base``: further fixed values (SI)."""
     a, w, b = np.radians(point)
-    a = a if model == "complex" else point[0]
+    a = a if model == "complex" or schedule is not None else point[0]
     return SweepSpec(model=model, grid={"alpha": [a], "omega": [w], "beta": [b]},
-                     base={"n_links": 10}, periods=5, average_periods=2,
-                     samples_per_period=20, rtol=rtol, atol=rtol, options=options or {})
+                     base={"n_links": 10, **(base or {})}, periods=5, average_periods=2,
+                     samples_per_period=20, rtol=rtol, atol=rtol, options=options or {},
+                     schedule=schedule)
 
 
 def _records(points, rtol: float, compiled_on: bool, model: str = "complex",
-             options=None) -> list[dict]:
+             options=None, **spec) -> list[dict]:
     compiled.set_enabled(compiled_on)
     try:
-        return [evaluate_point(_spec(p, rtol, model, options).settings(0)) for p in points]
+        return [evaluate_point(_spec(p, rtol, model, options, **spec).settings(0))
+                for p in points]
     finally:
         compiled.set_enabled(None)
 
 
-def record_errors(points, model: str = "complex", options=None) -> list[dict]:
+def record_errors(points, model: str = "complex", options=None, **spec) -> list[dict]:
     """Per point and quantity: ``(reduced error, IDAS error, reference)`` against
     IDAS at 1e-11.
 
@@ -62,10 +68,11 @@ def record_errors(points, model: str = "complex", options=None) -> list[dict]:
         points: (alpha, omega, beta) in deg, deg/s, deg.
         model: the model.
         options: the model's structural options.
+        **spec: ``base`` (further fixed values) and ``schedule`` of :func:`_spec`.
     """
-    ref = _records(points, 1e-11, False, model, options)
-    idas = _records(points, 1e-6, False, model, options)
-    new = _records(points, 1e-6, True, model, options)
+    ref = _records(points, 1e-11, False, model, options, **spec)
+    idas = _records(points, 1e-6, False, model, options, **spec)
+    new = _records(points, 1e-6, True, model, options, **spec)
     rows = []
     for p, r, i, n in zip(points, ref, idas, new):
         assert r["status"] == i["status"] == n["status"] == "ok", (p, n["reason"])
@@ -121,6 +128,53 @@ def test_the_control_oriented_model_is_within_idas_error(shared_cache):
     state entries there: the same body coordinates up to a permutation)."""
     _check(record_errors([(0.01, 60, 10), (0.1, 180, 80), (0.05, 120, 40)],
                          "control-oriented"))
+
+
+#: a current across the centre gait's path and along it [m/s]
+CURRENT = {"current_x": 0.02, "current_y": 0.05}
+
+
+def test_a_current_is_within_idas_error(shared_cache):
+    """The complex model under a current ([1]'s form, the sweep's): the centre and
+    two corners, every quantity within IDAS's error. The current enters the reduced
+    loop only through the coefficients, so a dropped current would show (negative
+    control: the same gait in still water is over 1e-2 m/s away in mean speed)."""
+    options = {"current": True}
+    points = [CENTRE, CORNERS[0], CORNERS[-1]]
+    rows = record_errors(points, options=options, base=CURRENT)
+    _check(rows)
+    still = _records([CENTRE], 1e-6, True, options=options)[0]
+    assert abs(still["mean_forward_velocity"] - rows[0]["mean_forward_velocity"][2]) > 1e-2
+
+
+def _turn_drag_schedule() -> dict:
+    """The paper's constant schedule with a turn drag (kappa = 2.5: c_t +4 % at
+    phi_0 = alpha/8)."""
+    from snakeocp.calibration.schedule import PATTERNS, LogPolynomial, Schedule
+
+    s = Schedule.constant()
+    q = {pat: {**s.quantities[pat], "turn_drag": LogPolynomial.constant(2.5)}
+         for pat in PATTERNS}
+    return Schedule(q, s.lambda_3, s.n_links).to_dict()
+
+
+def test_a_schedule_with_a_turn_is_within_idas_error(shared_cache):
+    """A gait schedule (its map and coefficients, its turn drag at a constant offset
+    of alpha/8, the turning rate nonzero) on the control-oriented model, with a
+    current: every quantity within IDAS's error at two gaits; the two formulations
+    at tight tolerances to 1e-8 (1 + |value|), as without a schedule."""
+    points = [CENTRE, (30, 60, 20)]
+    spec = {"schedule": _turn_drag_schedule(), "base": {**CURRENT}}
+    rows = []
+    for p in points:
+        spec["base"]["offset"] = math.radians(p[0]) / 8
+        rows += record_errors([p], "control-oriented", {"current": True}, **spec)
+        ref = _records([p], 1e-11, False, "control-oriented", {"current": True}, **spec)[0]
+        tight = _records([p], 1e-10, True, "control-oriented", {"current": True}, **spec)[0]
+        assert abs(ref["turning_rate"]) > 0.01 and ref["power_factor"] == tight["power_factor"]
+        for k in ("mean_forward_velocity", "mean_power", "turning_rate", "max_abs_actuator"):
+            assert abs(tight[k] - ref[k]) <= 1e-8 * (1 + abs(ref[k])), (p, k, tight[k], ref[k])
+    _check(rows)
 
 
 def test_a_failure_is_a_record_in_words(shared_cache, monkeypatch):
