@@ -77,23 +77,28 @@ def _erf(x):
 
 
 class _Batched:
-    def __init__(self, f: ca.Function, known_as: str | None = None):
+    def __init__(self, f, known_as: str | None = None, name: str | None = None):
         from . import compiled
 
-        self.f = f
-        self._sizes = [f.nnz_in(i) for i in range(f.n_in())]
         self._fn = None
         self._maps: dict = {}
         if compiled.enabled():
-            g = compiled.compile_function(f, with_jacobian=False, known_as=known_as)
-            if g is not f:                  # compiled C, mapped over the samples
-                self.f = g
+            g = compiled.compile_function(f, with_jacobian=False, known_as=known_as,
+                                          name=name)
+            self._use(g)
+            if g.is_a("External"):          # compiled C, mapped over the samples
                 return
-        source = _translate(f)
+        else:
+            self._use(f if isinstance(f, ca.Function) else f())
+        source = _translate(self.f)
         if source is not None:
             namespace = {"np": np, "_erf": _erf}
-            exec(compile(source, f"<batch {f.name()}>", "exec"), namespace)
+            exec(compile(source, f"<batch {self.f.name()}>", "exec"), namespace)
             self._fn = namespace["_batch"]
+
+    def _use(self, f: ca.Function) -> None:
+        self.f = f
+        self._sizes = [f.nnz_in(i) for i in range(f.n_in())]
 
     @property
     def vectorised(self) -> bool:
@@ -167,12 +172,15 @@ class _Batched:
 CHUNK = 128
 
 
-def batch_function(f: ca.Function, known_as: str | None = None) -> _Batched:
+def batch_function(f, known_as: str | None = None, name: str | None = None) -> _Batched:
     """A callable evaluating ``f`` at ``k`` samples: ``g(*inputs, k=k)``.
 
     Args:
-        f: the CasADi Function (SX-based), evaluated column by column.
+        f: the CasADi Function (SX-based), evaluated column by column; or, with
+            ``known_as`` and ``name``, a callable of no arguments that returns it,
+            called only when its compiled library is not found by ``known_as``.
         known_as: a string that determines ``f``, under which its compiled library's
             key is remembered (see :func:`snakeocp.compiled.compile_function`).
+        name: ``f``'s name (taken only when ``f`` is a callable).
     """
-    return _Batched(f, known_as)
+    return _Batched(f, known_as, name)

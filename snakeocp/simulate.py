@@ -410,10 +410,13 @@ def _evaluate_casadi_into(F, args: dict, n_x: int, n_out: int):
 
 def _make_trajectory(model, gait, controller, t, x, p, stats, status, message,
                      extra) -> Trajectory:
-    fns = closed_loop_functions(model, controller.kind)
     k = t.size
+    # the closed loop is built only when the actuator's library is not found by the
+    # stored graph's identity (or compiled code cannot run)
+    known = graph_identity(model, f"closed_loop {controller.kind} u")
+    u_fn = (lambda: closed_loop_functions(model, controller.kind)["u"])
     u_batch = model.cached(("u_batch", controller.kind), lambda: batch_function(
-        fns["u"], known_as=graph_identity(model, f"closed_loop {controller.kind} u")))
+        u_fn if known is not None else u_fn(), known_as=known, name="actuator"))
     G = gait_parameter_matrix(gait, controller, model.n_links, t)
     u = u_batch(t[None, :], x.T, G, p, k=k)[0].T
     out = model.evaluate_outputs(x, u, p)

@@ -186,6 +186,40 @@ def test_stored_graphs_are_built_once_and_rebuilt_when_damaged(cache):
     assert len(calls) == 3 and compiled.cache_info()["graphs"] == 2
 
 
+def test_a_stored_graph_with_a_damaged_body_is_rebuilt_never_deserialised(cache):
+    """One letter of a stored Function's serialisation changed (size and layout whole):
+    the graph is rebuilt, deferred Functions included, and no Function is
+    deserialised from the damaged body."""
+    calls = []
+
+    def build():
+        calls.append(1)
+        return {"f": _function(), "g": _function("g_test", 2.0)}, {"n": 4}
+
+    fns, _ = compiled.load_or_build("demo", {"n": 4}, build, lazy=("g",))
+    (path,) = cache.glob("demo-*.graph")
+    raw = path.read_bytes()
+    at = len(raw) - 40                                       # inside g's body, the last
+    damaged = raw[:at] + (b"b" if raw[at:at + 1] == b"a" else b"a") + raw[at + 1:]
+    path.write_bytes(damaged)
+    deserialised = []
+    plain = ca.Function.deserialize
+
+    def spy(text, *args):
+        deserialised.append(text)
+        return plain(text, *args)
+
+    try:
+        ca.Function.deserialize = spy
+        again, _ = compiled.load_or_build("demo", {"n": 4}, build, lazy=("g",))
+    finally:
+        ca.Function.deserialize = plain
+    assert len(calls) == 2 and not deserialised
+    assert path.read_bytes() == raw                          # rebuilt and stored again
+    x, p = np.array([0.1, 0.2, -0.3, 0.4]), np.array([1.5, -2.0])
+    assert np.array_equal(np.array(again["g"](x, p)), np.array(fns["g"](x, p)))
+
+
 def test_stored_graphs_off_when_compilation_is_off(cache, monkeypatch):
     monkeypatch.setenv("SNAKEOCP_NO_COMPILE", "1")
     calls = []

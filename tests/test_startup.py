@@ -109,30 +109,46 @@ def test_simulate_command_imports_only_what_it_needs():
     assert not loaded & set(NOT_AT_START), sorted(loaded & set(NOT_AT_START))
 
 
-def test_a_model_read_from_the_cache_defers_what_a_simulation_does_not_use(tmp_path,
-                                                                             monkeypatch):
-    """make_model reads the stored graph back without deserialising LAZY_FUNCTIONS; a
-    simulation leaves them unread; asked for, each is the built model's Function (bit
-    for bit at a random input) and stays loaded."""
+def test_a_model_read_from_the_cache_defers_every_function_a_warm_run_leaves_unread(
+        tmp_path, monkeypatch):
+    """make_model reads the stored graph back without deserialising any Function
+    (LAZY_FUNCTIONS is every Function of a Model); a DOP853 simulation after a first
+    one (as in a later process: its libraries found by the graph's identity) reads
+    none of them and gives the first run's trajectory bit for bit; asked for, each
+    is the built model's Function (bit for bit at a random input) and stays loaded."""
+    import dataclasses
+
+    import casadi as ca
     import numpy as np
+    import pytest
 
     from snakeocp import compiled
     from snakeocp.gaits import Gait, JointPD
-    from snakeocp.models import make_model
+    from snakeocp.models import Model, make_model
     from snakeocp.models._store import LAZY_FUNCTIONS
     from snakeocp.params import paper_params
     from snakeocp.simulate import simulate
 
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
     monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("SNAKEOCP_NO_COMPILE", raising=False)
+    monkeypatch.setenv("SNAKEOCP_COMPILE_EAGER", "1")
     params = paper_params("complex", 3)
+    gait, t = Gait("lateral", 0.3, 2.0, 0.5), np.linspace(0.0, 0.5, 6)
     try:
         compiled.set_enabled(True)
         built = make_model("complex", params)            # builds and stores the graph
+        first = simulate(built, gait, JointPD(), solver="dop853", timepts=t)
         again = make_model("complex", params)            # reads it back
-        simulate(again, Gait("lateral", 0.3, 2.0, 0.5), JointPD(),
-                 solver="idas", timepts=np.linspace(0.0, 0.5, 6))
-        assert set(again._deferred) == set(LAZY_FUNCTIONS)
+        functions = {f.name for f in dataclasses.fields(Model)
+                     if isinstance(getattr(built, f.name), ca.Function)}
+        assert set(LAZY_FUNCTIONS) == functions
+        assert set(again._deferred) == functions
+        run = simulate(again, gait, JointPD(), solver="dop853", timepts=t)
+        assert set(again._deferred) == functions, set(functions) - set(again._deferred)
+        for name in ("x", "u", "heading", "power"):
+            assert np.array_equal(getattr(run, name), getattr(first, name)), name
         rng = np.random.default_rng(2)
         for name in LAZY_FUNCTIONS:
             a, b = getattr(built, name), getattr(again, name)

@@ -15,8 +15,9 @@ Four kinds of entries, all keyed by what built them and checked before use:
   loaded with ``ctypes``; no CasADi runtime in the integration, and no fallback
   (:mod:`snakeocp.compiled.native`);
 * :func:`load_or_build`: symbolic graphs (a model's Functions) serialised
-  (``NAME-KEY.graph``: one line of JSON, then the serialisations, of which a
-  reader decodes only those it uses), so a process does not rebuild them.
+  (``NAME-KEY.graph``: one line of JSON, then the serialisations with their
+  CRC-32s, all checked on reading, of which a reader decodes only those it uses),
+  so a process does not rebuild them.
 
 :func:`compile_function` turns a CasADi Function (and, by default, its
 Jacobian, which IDAS and the NLP solvers ask for) into C, compiles it once into

@@ -118,21 +118,25 @@ def load_or_build(tag: str, key: dict, build, *, folder: str | os.PathLike | Non
 
 
 #: the first line of a stored graph (bump the number when the layout changes)
-_MAGIC = b"snakeocp graph 2\n"
+_MAGIC = b"snakeocp graph 3\n"
 
 
 def _write_graph(path: Path, digest: str, tag: str, fns: dict, data: dict) -> None:
     """Write a stored graph atomically: :data:`_MAGIC`, one line of JSON (``digest``,
-    ``tag``, ``data``, where each Function's serialisation lies in the body, and
-    the body's size), then the serialisations one after the other. A reader parses
-    the one short line and decodes only the Functions it deserialises (JSON-
-    parsing the 2.8 MB of the complex model's serialisations took 8 ms)."""
+    ``tag``, ``data``, where each Function's serialisation lies in the body with its
+    CRC-32, and the body's size), then the serialisations one after the other. A
+    reader parses the one short line and decodes only the Functions it deserialises
+    (JSON-parsing the 2.8 MB of the complex model's serialisations took 8 ms); the
+    checksums let it refuse a damaged body without deserialising it (0.8 ms for
+    the complex model's, against 10 ms to deserialise the four a simulation used)."""
     import tempfile
+
+    import zlib
 
     bodies = {k: f.serialize().encode() for k, f in fns.items()}
     where, start = {}, 0
     for k, b in bodies.items():
-        where[k] = [start, len(b)]
+        where[k] = [start, len(b), zlib.crc32(b)]
         start += len(b)
     head = json.dumps({"digest": digest, "tag": tag, "data": data, "functions": where,
                        "size": start}).encode()
@@ -144,7 +148,11 @@ def _write_graph(path: Path, digest: str, tag: str, fns: dict, data: dict) -> No
 
 def _read_graph(path: Path, digest: str, lazy: tuple) -> tuple[dict, dict]:
     """``(functions, data)`` of a file of :func:`_write_graph`; a ValueError (or the
-    error of a read or a deserialisation) for one that is not complete and whole."""
+    error of a read or a deserialisation) for one that is not complete and whole:
+    every body is checked against its CRC-32, deferred or not, so a damaged graph
+    is rebuilt before any of it is used."""
+    import zlib
+
     raw = path.read_bytes()
     if not raw.startswith(_MAGIC):
         raise ValueError(f"{path.name}: not a stored graph")
@@ -153,8 +161,12 @@ def _read_graph(path: Path, digest: str, lazy: tuple) -> tuple[dict, dict]:
     body = end + 1
     if record.get("digest") != digest or len(raw) - body != record["size"]:
         raise ValueError(f"{path.name}: another graph or an incomplete file")
+    texts = {}
+    for k, (start, size, crc) in record["functions"].items():
+        texts[k] = raw[body + start:body + start + size]
+        if zlib.crc32(texts[k]) != crc:
+            raise ValueError(f"{path.name}: the serialisation of {k!r} is damaged")
     fns = {}
-    for k, (start, size) in record["functions"].items():
-        text = raw[body + start:body + start + size]
+    for k, text in texts.items():
         fns[k] = DeferredFunction(text) if k in lazy else ca.Function.deserialize(text.decode())
     return fns, record["data"]

@@ -51,7 +51,8 @@ def make_model(name: str, params=None, **options) -> Model:
     if not hasattr(params, "vector") or not hasattr(params, "n_links"):
         return builder(params, **options)        # the builder says what is wrong
     from .. import compiled
-    from ._store import LAZY_FUNCTIONS, STORED_GRAPH, from_record, to_record
+    from ._store import LAZY_FUNCTIONS, from_record, to_record
+    from .base import STORED_GRAPH
 
     graph = {"model": key, "n_links": int(params.n_links), "options": sorted(options.items())}
     functions, data = compiled.load_or_build(

@@ -41,9 +41,11 @@ def to_record(model: Model) -> tuple[dict, dict]:
     return functions, data
 
 
-#: Functions of a model that a simulation does not use: read back from the cache,
-#: they are deserialised when first asked for (27 ms of the complex model's 47)
-LAZY_FUNCTIONS = ("ode", "mass_matrix", "bias", "input_matrix", "energy")
+#: the Functions of a model read back from the cache, each deserialised when first
+#: asked for (the complex model's take 37 ms; a warm DOP853 simulation, whose
+#: libraries are found by the graph's identity, asks for none of them)
+LAZY_FUNCTIONS = ("residual", "ode", "kinematics", "mass_matrix", "bias", "input_matrix",
+                  "computed_torque", "outputs", "energy")
 
 
 class _StoredModel(Model):
@@ -90,13 +92,8 @@ def from_record(functions: dict, data: dict, default_params) -> Model:
 
 
 def graph_identity(model: Model, what: str) -> str | None:
-    """What identifies the Function ``what`` derived from ``model``'s graph by this
-    version of the package: the name under which its compiled library's key is
-    remembered (``known_as`` of :func:`snakeocp.compiled.compile_function`;
-    serialising the complex model's actuator function for it takes 5 ms). It is
-    the name of the stored graph the model was read from or stored as (its digest
-    covers the model's name, links and options, the package's source and CasADi's
-    version) and ``what``; None for a model not made by
+    """What identifies the Function ``what`` derived from ``model``'s graph
+    (:meth:`Model.graph_identity`); None for a model not made by
     :func:`snakeocp.models.make_model` with compilation on.
 
     Args:
@@ -104,9 +101,4 @@ def graph_identity(model: Model, what: str) -> str | None:
         what: how the Function is derived, unique among the model's Functions
             (``"closed_loop acceleration u"``).
     """
-    graph = model.cached(STORED_GRAPH, lambda: None)
-    return None if graph is None else f"{graph}\n{what}"
-
-
-#: the key in :meth:`Model.cached` of the name of the stored graph (set by make_model)
-STORED_GRAPH = ("stored_graph",)
+    return model.graph_identity(what)

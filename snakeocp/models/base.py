@@ -24,6 +24,7 @@ from typing import Any, Callable
 import casadi as ca
 import numpy as np
 
+from .torque import computed_torque
 from .layout import JointLayout, PlanarLayout
 
 __all__ = ["Model", "build_model", "OUTPUT_NAMES"]
@@ -31,6 +32,11 @@ __all__ = ["Model", "build_model", "OUTPUT_NAMES"]
 OUTPUT_NAMES = ("cm_position", "cm_velocity", "heading", "forward_velocity",
                 "link_x", "link_y", "link_angles", "joint_coordinates",
                 "joint_velocities", "power")
+
+
+#: the key in :meth:`Model.cached` of the name of the stored graph the model was read
+#: from or stored as (set by :func:`snakeocp.models.make_model`)
+STORED_GRAPH = ("stored_graph",)
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,6 +146,23 @@ class Model:
         except KeyError:
             value = self._cache[key] = build()
             return value
+
+    def graph_identity(self, what: str) -> str | None:
+        """What identifies the Function ``what`` derived from this model's graph by
+        this version of the package: the name under which its compiled library's
+        key is remembered (``known_as`` of :func:`snakeocp.compiled.compile_function`;
+        serialising the complex model's actuator function for it takes 5 ms). It is
+        the name of the stored graph the model was read from or stored as (its
+        digest covers the model's name, links and options, the package's source and
+        CasADi's version) and ``what``; None for a model not made by
+        :func:`snakeocp.models.make_model` with compilation on.
+
+        Args:
+            what: how the Function is derived, unique among the model's Functions
+                (``"closed_loop acceleration u"``).
+        """
+        graph = self.cached(STORED_GRAPH, lambda: None)
+        return None if graph is None else f"{graph}\n{what}"
 
     # ----------------------------------------------------------------- values
     def params_vector(self, params: Any = None) -> np.ndarray:
@@ -312,57 +335,24 @@ class Model:
             u: actuator values (K, N-1).
             p: the coefficient vector.
         """
-        from ..batch import batch_function
-
         x = np.atleast_2d(x)
         u = np.atleast_2d(u)
         k = x.shape[0]
-        batched = self.cached(("outputs_batch",), lambda: batch_function(self.outputs))
+        batched = self.cached(("outputs_batch",), self._outputs_batch)
         res = batched(x.T, u.T, np.asarray(p, dtype=float).ravel(), k=k)
         return {name: val[0] if val.shape[0] == 1 else val.T
                 for name, val in zip(OUTPUT_NAMES, res)}
 
+    def _outputs_batch(self):
+        """:attr:`outputs` batched; for a model made from a stored graph, its compiled
+        library is found by the graph's identity, and :attr:`outputs` deserialised
+        only when it is not."""
+        from ..batch import batch_function
 
-def _computed_torque_constant_input(residual, vdot, u, ubar, S, B):
-    """``(vdot, u)`` with ``M vdot = b + B u`` and ``S vdot = ubar`` for a constant ``B``.
-
-    The same solution as the KKT system ``[M -B; S 0] [vdot; u] = [b; ubar]``,
-    found with a much smaller graph (about half the instructions for the complex
-    model, a tenth for the control-oriented one): ``vdot = S^+ ubar + N w`` with
-    ``N`` spanning the null space of ``S`` satisfies the joint constraint for any
-    ``w``; projecting the dynamics onto the left null space ``Q`` of ``B``
-    (``Q^T B = 0``) leaves ``Q^T (M vdot - b) = 0``, a square system for ``w``
-    (3 x 3 here), and then ``u = B^+ (M vdot - b)``, exact because ``M vdot - b``
-    lies in the range of ``B``. ``M vdot - b`` is the residual at ``u = 0``.
-    """
-    from scipy.linalg import null_space
-
-    n_u = u.shape[0]
-    S_pinv, N = np.linalg.pinv(S), null_space(S)
-    Q, B_pinv = null_space(B.T), np.linalg.pinv(B)
-    w = ca.SX.sym("w", N.shape[1])
-    vdot_w = ca.mtimes(ca.DM(S_pinv), ubar) + ca.mtimes(ca.DM(N), w)
-    r_free = ca.substitute(residual, ca.vertcat(vdot, u),
-                           ca.vertcat(vdot_w, ca.DM.zeros(n_u)))     # M vdot(w) - b
-    projected = ca.mtimes(ca.DM(Q.T), r_free)                       # linear in w
-    A_w = ca.jacobian(projected, w)
-    w_sol = ca.solve(A_w, -ca.substitute(projected, w, ca.DM.zeros(w.shape[0])))
-    ct_vdot = ca.substitute(vdot_w, w, w_sol)
-    ct_u = ca.mtimes(ca.DM(B_pinv), ca.substitute(r_free, w, w_sol))
-    return ct_vdot, ct_u
-
-
-def _computed_torque(residual, vdot, u, ubar, S, mass, bias, input_matrix, symbols):
-    """Partial feedback linearisation: ``(vdot, u)`` with ``M vdot = b + B u`` and
-    ``S vdot = ubar`` (the null-space form when ``B`` is constant, else the KKT
-    system ``[M -B; S 0] [vdot; u] = [b; ubar]``)."""
-    if not ca.depends_on(input_matrix, symbols):
-        return _computed_torque_constant_input(residual, vdot, u, ubar, S,
-                                               np.array(ca.evalf(input_matrix)))
-    n_q, n_u = vdot.shape[0], u.shape[0]
-    kkt = ca.blockcat([[mass, -input_matrix], [ca.DM(S), ca.DM.zeros(n_u, n_u)]])
-    sol = ca.solve(kkt, ca.vertcat(bias, ubar))
-    return sol[:n_q], sol[n_q:]
+        known = self.graph_identity("outputs")
+        if known is None:
+            return batch_function(self.outputs)
+        return batch_function(lambda: self.outputs, known_as=known, name="outputs")
 
 
 def build_model(*, name: str, n_links: int, q: ca.SX, v: ca.SX, p: ca.SX,
@@ -407,8 +397,8 @@ def build_model(*, name: str, n_links: int, q: ca.SX, v: ca.SX, p: ca.SX,
     xdot = ca.vertcat(qdot, vdot_explicit)
 
     ubar = ca.SX.sym("ubar", n_u)
-    ct_vdot, ct_u = _computed_torque(residual, vdot, u, ubar, S, mass, bias, input_matrix,
-                                     ca.vertcat(q, v, p))
+    ct_vdot, ct_u = computed_torque(residual, vdot, u, ubar, S, mass, bias, input_matrix,
+                                    ca.vertcat(q, v, p))
 
     joint_coordinates = ca.mtimes(ca.DM(S), q)
     joint_velocities = ca.mtimes(ca.DM(S), v)
