@@ -82,17 +82,23 @@ def test_heading_error_negative_control():
     assert heading_error(t, th, 0.1 * t + 0.02, 2.0) == pytest.approx(0.02, rel=1e-3)
 
 
-def test_recovery_of_a_known_schedule():
+def test_recovery_of_a_known_schedule(compiling):
     """Synthetic data from a known schedule: stage 1 + stage 2 recover k,
     lambda_1/(1+lambda_3), lambda_2/(1+lambda_3), the power factor at held-out
     gaits, and the predictions of speed, heading and power to 1 % (the fit's turn
-    drag, free, stays negligible: the data have none)."""
+    drag, free, stays negligible: the data have none).
+
+    Compiled, as ``snakeocp calibrate`` runs (a cold cache: its stage-1 RK4 step is
+    built here): stage 1's 6033 RK4 runs (5364 of them where kappa is free, two
+    starts of four values that use their 40 evaluations) cost 50 s of a 62 s test
+    on the virtual machine, the whole test 7.4 s compiled; the fitted schedule is
+    the same to the last digit printed (17) either way."""
     _check_recovery(_known_schedule(), ("amplitude_map", "lambda_1_ratio", "turning_gain",
                                         "power_factor"))
 
 
 @pytest.mark.slow
-def test_recovery_of_a_known_schedule_with_turn_drag():
+def test_recovery_of_a_known_schedule_with_turn_drag(compiling):
     """The same with a turn drag kappa in the known schedule (c_t +12 % in the one
     8 s turn at phi_0 = 0.2 alpha): kappa is recovered as well (measured 4e-4
     relative, the others 2e-3 or better, predictions 1e-3 %)."""
