@@ -220,6 +220,21 @@ def test_a_stored_graph_with_a_damaged_body_is_rebuilt_never_deserialised(cache)
     assert np.array_equal(np.array(again["g"](x, p)), np.array(fns["g"](x, p)))
 
 
+def test_the_cache_keys_sha256_is_hashlibs():
+    """compiled._common.sha256 (CPython's own SHA-256, so that a run does not load
+    OpenSSL for hashlib) gives hashlib's digests, fed at once or in pieces."""
+    import hashlib
+
+    from snakeocp.compiled._common import sha256
+
+    for data in (b"", b"abc", bytes(range(256)) * 1000):
+        assert sha256(data).hexdigest() == hashlib.sha256(data).hexdigest()
+        h = sha256()
+        h.update(data[:7])
+        h.update(data[7:])
+        assert h.hexdigest() == hashlib.sha256(data).hexdigest()
+
+
 def test_stored_graphs_off_when_compilation_is_off(cache, monkeypatch):
     monkeypatch.setenv("SNAKEOCP_NO_COMPILE", "1")
     calls = []

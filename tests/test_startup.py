@@ -91,7 +91,7 @@ def test_batched_map_through_buffers_gives_the_map_call():
 #: solvers' helpers, and stdlib modules that cost milliseconds to import)
 NOT_AT_START = ("matplotlib", "xarray", "scipy", "dask", "control", "pandas", "netCDF4",
                 "tqdm", "importlib.metadata", "tomllib", "difflib", "socket", "subprocess",
-                "tempfile", "numpy.ma")
+                "tempfile", "numpy.ma", "hashlib")
 
 
 def test_simulate_command_imports_only_what_it_needs():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import platform
@@ -143,8 +142,27 @@ def c_source(f: ca.Function, with_jacobian: bool) -> str:
     return cg.dump()
 
 
+def sha256(data: bytes = b""):
+    """A SHA-256 hash object, as ``hashlib.sha256(data)`` (the same digests): CPython's
+    own implementation where it is there (``_sha2``, ``_sha256`` before Python 3.12),
+    which loads in 0.2 ms, where importing :mod:`hashlib` loads OpenSSL's libcrypto
+    (3-7 ms of every process that looks a cache entry up).
+
+    Args:
+        data: the first bytes to hash.
+    """
+    try:
+        from _sha2 import sha256 as implementation          # Python >= 3.12
+    except ImportError:
+        try:
+            from _sha256 import sha256 as implementation    # Python <= 3.11
+        except ImportError:
+            from hashlib import sha256 as implementation
+    return implementation(data)
+
+
 def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
+    h = sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
@@ -263,7 +281,7 @@ def entry_key(info: str, identity: str) -> str:
     if key is None:
         if len(_KEYS) >= 32:          # identities are big strings: keep a few
             _KEYS.clear()
-        key = _KEYS[(info, identity)] = hashlib.sha256(
+        key = _KEYS[(info, identity)] = sha256(
             (info + "\n" + identity).encode()).hexdigest()[:32]
     return key
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import casadi as ca
 
 from ._common import (REPORTS, CompileReport, c_source, cache_dir, cached_library, enabled,
-                      fallback, write_record)
+                      fallback, sha256, write_record)
 
 __all__ = ["compile_function", "compile_library"]
 
@@ -81,9 +81,7 @@ def compile_function(f, *, with_jacobian: bool = True,
 def _serial_digest(function, name: str, known_as: str, folder: Path) -> str:
     """SHA-256 of ``function().serialize()``, kept in ``folder`` under ``known_as``
     (a file that is missing, unreadable or not a digest is made again)."""
-    import hashlib
-
-    tag = hashlib.sha256(known_as.encode()).hexdigest()[:32]
+    tag = sha256(known_as.encode()).hexdigest()[:32]
     path = folder / f"{name}-{tag}.serial"
     try:
         digest = path.read_text().strip()
@@ -91,7 +89,7 @@ def _serial_digest(function, name: str, known_as: str, folder: Path) -> str:
             return digest
     except (OSError, UnicodeDecodeError):
         pass
-    digest = hashlib.sha256(function().serialize().encode()).hexdigest()
+    digest = sha256(function().serialize().encode()).hexdigest()
     write_record(path, digest + "\n")      # a read-only cache: serialised again next time
     return digest
 

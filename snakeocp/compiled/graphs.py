@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
 
 import casadi as ca
 
-from ._common import cache_dir, enabled
+from ._common import cache_dir, enabled, sha256
 
 __all__ = ["DeferredFunction", "graph_digest", "load_or_build", "package_fingerprint"]
 
@@ -40,7 +39,7 @@ def package_fingerprint() -> str:
     package to find out (stat is 5x cheaper than reading and hashing it)."""
     if not _FINGERPRINT:
         root = Path(__file__).resolve().parent.parent       # the snakeocp package
-        h = hashlib.sha256(ca.__version__.encode())
+        h = sha256(ca.__version__.encode())
         for rel, size, mtime in sorted(_source_stamps(str(root), "")):
             h.update(f"{rel}\0{size}\0{mtime}\n".encode())
         _FINGERPRINT.append(h.hexdigest())
@@ -71,7 +70,7 @@ def graph_digest(key: dict) -> str:
     Args:
         key: JSON-serialisable description of what is built.
     """
-    return hashlib.sha256(json.dumps({"key": key, "source": package_fingerprint()},
+    return sha256(json.dumps({"key": key, "source": package_fingerprint()},
                                      sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 

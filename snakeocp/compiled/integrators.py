@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 
 import casadi as ca
 
 from ._common import (REPORTS, CompileReport, cache_dir, cached_library, compiler, eager,
-                      enabled, fallback_notice, write_record)
+                      enabled, fallback_notice, sha256, write_record)
 
 __all__ = ["integrator"]
 
@@ -117,7 +116,7 @@ def _identified(name: str, solver: str, dae_dict, known_as: str | None) -> tuple
     if known_as is None:
         f, identity = _prepared(name, solver, dae_dict())
         return f.name(), identity
-    tag = hashlib.sha256(known_as.encode()).hexdigest()[:32]
+    tag = sha256(known_as.encode()).hexdigest()[:32]
     record = cache_dir() / f"{name}_dae-{tag}.serial"
     try:
         digest = record.read_text().strip()
@@ -125,7 +124,7 @@ def _identified(name: str, solver: str, dae_dict, known_as: str | None) -> tuple
             raise ValueError(digest)
     except (OSError, UnicodeDecodeError, ValueError):
         f, _ = _prepared(name, solver, dae_dict())
-        digest = hashlib.sha256(f.serialize().encode()).hexdigest()
+        digest = sha256(f.serialize().encode()).hexdigest()
         write_record(record, digest + "\n")
     return f"{name}_dae", f"{solver}\nserialised, sha256 {digest}"
 
@@ -143,7 +142,7 @@ def _seen_before(name: str, solver: str, t0: float, grid: list, opts: dict,
     """Whether this integrator was asked for before (a ``.seen`` marker); marks it."""
     info = {"integrator": name, "solver": solver, "t0": float(t0), "grid": grid,
             "options": opts}
-    key = hashlib.sha256((json.dumps(info, sort_keys=True, default=str) + "\n"
+    key = sha256((json.dumps(info, sort_keys=True, default=str) + "\n"
                           + identity).encode()).hexdigest()[:32]
     seen = cache_dir() / f"{name}-{key}.seen"
     if seen.exists():

@@ -47,7 +47,7 @@ import numpy as np
 
 from . import dop853_tableau as tab
 from ._common import (REPORTS, CompileReport, cache_dir, cached_library, compiler, enabled,
-                      write_record)
+                      sha256, write_record)
 
 if TYPE_CHECKING:                       # ctypes is imported when first used (start-up)
     import ctypes
@@ -262,9 +262,7 @@ def _known_library(name: str, make, known_as: str) -> tuple:
     hit = _BY_KNOWN.get(where)
     if hit is not None:
         return hit
-    import hashlib
-
-    tag = hashlib.sha256(known_as.encode()).hexdigest()[:32]
+    tag = sha256(known_as.encode()).hexdigest()[:32]
     record = folder / f"{name}_dop853-{tag}.serial"
     built: list = []
 
@@ -280,7 +278,7 @@ def _known_library(name: str, make, known_as: str) -> tuple:
             raise ValueError(digest)
     except (OSError, UnicodeDecodeError, ValueError):
         f = ode()
-        digest, sizes = hashlib.sha256(f.serialize().encode()).hexdigest(), \
+        digest, sizes = sha256(f.serialize().encode()).hexdigest(), \
             (f.nnz_in(1), f.nnz_in(2))
         write_record(record, f"{digest} {sizes[0]} {sizes[1]}\n")
     lib = _load(name, f"serialised, sha256 {digest}", lambda: _source(ode()))
