@@ -163,7 +163,8 @@ def register(sub) -> None:
     p.add_argument("--pattern", choices=["lateral", "eel"], default="lateral")
     p.add_argument("--grid", action="append", metavar="NAME=VALUES",
                    help="grid axis (repeatable); names: alpha, omega, beta, offset, N "
-                        "(n_links), kp, kd, and the model's coefficients")
+                        "(n_links), kp, kd, and the model's coefficients (current_x, "
+                        "current_y [m/s], here or in --set/--random, switch the current on)")
     p.add_argument("--random", action="append", metavar="NAME=LOW:HIGH",
                    help="uniformly sampled parameter (repeatable); needs --samples")
     p.add_argument("--samples", type=int, default=0, help="number of random samples")
@@ -243,7 +244,10 @@ def build_spec(args):
     joints = "complex" if schedule is not None else args.model
     grid = parse_grid(args.grid, joints)
     random = parse_random(args.random, joints)
-    base = {**_file_base(args, set(grid) | set(random)), **parse_fixed(args.set, joints)}
+    fixed = parse_fixed(args.set, joints)
+    base = {**_file_base(args, set(grid) | set(random)), **fixed}
+    if {"current_x", "current_y"} & (set(grid) | set(random) | set(fixed)):
+        options["current"] = True        # a current the user names acts on the model
     return SweepSpec(model=args.model, pattern=args.pattern, grid=grid, random=random,
                      samples=args.samples, seed=args.seed, base=base,
                      periods=args.periods, average_periods=args.average_periods,
