@@ -186,22 +186,30 @@ def test_stored_graphs_are_built_once_and_rebuilt_when_damaged(cache):
     assert len(calls) == 3 and compiled.cache_info()["graphs"] == 2
 
 
-def test_a_stored_graph_with_a_damaged_body_is_rebuilt_never_deserialised(cache):
+@pytest.mark.parametrize("damaged", ["f", "g"])
+def test_a_stored_graph_with_a_damaged_body_is_rebuilt_never_deserialised(cache, damaged):
     """One letter of a stored Function's serialisation changed (size and layout whole):
-    the graph is rebuilt, deferred Functions included, and no Function is
-    deserialised from the damaged body."""
+    the damaged Function is built anew with the whole graph, which is stored again,
+    and nothing is deserialised from the damaged body: at once for a Function read
+    at once (f), when first loaded for a deferred one (g, whose body is read only
+    then; f stays as read)."""
     calls = []
 
     def build():
         calls.append(1)
         return {"f": _function(), "g": _function("g_test", 2.0)}, {"n": 4}
 
+    from snakeocp.compiled.graphs import DeferredFunction
+
     fns, _ = compiled.load_or_build("demo", {"n": 4}, build, lazy=("g",))
     (path,) = cache.glob("demo-*.graph")
     raw = path.read_bytes()
-    at = len(raw) - 40                                       # inside g's body, the last
-    damaged = raw[:at] + (b"b" if raw[at:at + 1] == b"a" else b"a") + raw[at + 1:]
-    path.write_bytes(damaged)
+    head = json.loads(raw.split(b"\n")[1])
+    start, size, _ = head["functions"][damaged]
+    start += len(raw) - head["size"]
+    at = start + size // 2                                   # inside the damaged body
+    bad = raw[:at] + (b"b" if raw[at:at + 1] == b"a" else b"a") + raw[at + 1:]
+    path.write_bytes(bad)
     deserialised = []
     plain = ca.Function.deserialize
 
@@ -212,12 +220,39 @@ def test_a_stored_graph_with_a_damaged_body_is_rebuilt_never_deserialised(cache)
     try:
         ca.Function.deserialize = spy
         again, _ = compiled.load_or_build("demo", {"n": 4}, build, lazy=("g",))
+        assert len(calls) == (2 if damaged == "f" else 1)
+        g = again["g"].load() if isinstance(again["g"], DeferredFunction) else again["g"]
     finally:
         ca.Function.deserialize = plain
-    assert len(calls) == 2 and not deserialised
+    assert len(calls) == 2
+    assert bad[start:start + size].decode() not in deserialised
     assert path.read_bytes() == raw                          # rebuilt and stored again
     x, p = np.array([0.1, 0.2, -0.3, 0.4]), np.array([1.5, -2.0])
-    assert np.array_equal(np.array(again["g"](x, p)), np.array(fns["g"](x, p)))
+    assert np.array_equal(np.array(g(x, p)), np.array(fns["g"](x, p)))
+    assert np.array_equal(np.array(again["f"](x, p)), np.array(fns["f"](x, p)))
+
+
+def test_a_deferred_function_whose_graph_is_gone_is_built_anew(cache):
+    """The stored graph removed (``snakeocp cache clear``) after a model was read from
+    it and before a deferred Function is used: that Function is built anew (the
+    graph is stored again), not an error."""
+    from snakeocp.compiled.graphs import DeferredFunction
+
+    calls = []
+
+    def build():
+        calls.append(1)
+        return {"f": _function(), "g": _function("g_test", 2.0)}, {}
+
+    compiled.load_or_build("demo", {}, build, lazy=("g",))
+    fns, _ = compiled.load_or_build("demo", {}, build, lazy=("g",))
+    assert isinstance(fns["g"], DeferredFunction) and len(calls) == 1
+    (path,) = cache.glob("demo-*.graph")
+    path.unlink()
+    g = fns["g"].load()
+    assert len(calls) == 2 and path.exists()
+    x, p = np.array([0.1, 0.2, -0.3, 0.4]), np.array([1.5, -2.0])
+    assert np.array_equal(np.array(g(x, p)), np.array(_function("g_test", 2.0)(x, p)))
 
 
 def test_the_cache_keys_sha256_is_hashlibs():

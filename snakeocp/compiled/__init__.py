@@ -16,8 +16,8 @@ Four kinds of entries, all keyed by what built them and checked before use:
   (:mod:`snakeocp.compiled.native`);
 * :func:`load_or_build`: symbolic graphs (a model's Functions) serialised
   (``NAME-KEY.graph``: one line of JSON, then the serialisations with their
-  CRC-32s, all checked on reading, of which a reader decodes only those it uses),
-  so a process does not rebuild them.
+  CRC-32s, of which a reader reads, checks and decodes only those it uses), so a
+  process does not rebuild them.
 
 :func:`compile_function` turns a CasADi Function (and, by default, its
 Jacobian, which IDAS and the NLP solvers ask for) into C, compiles it once into

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from pathlib import Path
@@ -14,18 +15,27 @@ __all__ = ["DeferredFunction", "graph_digest", "load_or_build", "package_fingerp
 
 
 class DeferredFunction:
-    """A serialised CasADi Function read from the cache, deserialised by :meth:`load`
+    """A serialised CasADi Function of a stored graph, deserialised by :meth:`load`
     (what :func:`load_or_build` returns for the names in its ``lazy``).
 
     Args:
-        text: the Function's serialisation (text, or its ASCII bytes).
+        text: the Function's serialisation (text, or its ASCII bytes), or a callable
+            that reads it (raising OSError or ValueError when it cannot: a file gone,
+            a body that fails its checksum).
+        recover: called when ``text`` cannot be read, returns the Function built
+            anew (None: the error is raised).
     """
 
-    def __init__(self, text: str | bytes):
-        self.text = text
+    def __init__(self, text, recover=None):
+        self.text, self.recover = text, recover
 
     def load(self) -> ca.Function:
-        text = self.text
+        try:
+            text = self.text() if callable(self.text) else self.text
+        except (OSError, ValueError):
+            if self.recover is None:
+                raise
+            return self.recover()
         return ca.Function.deserialize(text if isinstance(text, str) else text.decode())
 
 
@@ -91,8 +101,11 @@ def load_or_build(tag: str, key: dict, build, *, folder: str | os.PathLike | Non
             Functions and ``data`` a JSON-serialisable dict.
         folder: cache folder (default :func:`cache_dir`).
         lazy: names of Functions that, read from the cache, are returned as
-            :class:`DeferredFunction` (deserialising the complex model's ``ode``
-            alone takes 16 ms, and a simulation does not use it).
+            :class:`DeferredFunction`: neither read from the file nor deserialised
+            until used (deserialising the complex model's ``ode`` alone takes 16 ms,
+            and a simulation does not use it); one whose body then fails its
+            checksum, or whose file is gone, is built anew with the whole graph,
+            which is stored again.
 
     Returns:
         ``(functions, data)`` as ``build`` returns them.
@@ -102,18 +115,24 @@ def load_or_build(tag: str, key: dict, build, *, folder: str | os.PathLike | Non
     digest = graph_digest(key)
     folder = Path(folder) if folder is not None else cache_dir()
     path = folder / f"{tag}-{digest}.graph"
+    made: list = []
+
+    def rebuilt() -> tuple[dict, dict]:         # built and stored once per call
+        if not made:
+            made.append(build())
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                _write_graph(path, digest, tag, *made[0])
+            except OSError:
+                pass            # a read-only cache: the graph is simply not kept
+        return made[0]
+
     try:
-        return _read_graph(path, digest, lazy)
+        return _read_graph(path, digest, lazy, lambda name: rebuilt()[0][name])
     except (OSError, ValueError, KeyError, RuntimeError, TypeError, AttributeError,
             UnicodeDecodeError):
         pass
-    fns, data = build()
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        _write_graph(path, digest, tag, fns, data)
-    except OSError:
-        pass                    # a read-only cache: the graph is simply not kept
-    return fns, data
+    return rebuilt()
 
 
 #: the first line of a stored graph (bump the number when the layout changes)
@@ -124,10 +143,10 @@ def _write_graph(path: Path, digest: str, tag: str, fns: dict, data: dict) -> No
     """Write a stored graph atomically: :data:`_MAGIC`, one line of JSON (``digest``,
     ``tag``, ``data``, where each Function's serialisation lies in the body with its
     CRC-32, and the body's size), then the serialisations one after the other. A
-    reader parses the one short line and decodes only the Functions it deserialises
-    (JSON-parsing the 2.8 MB of the complex model's serialisations took 8 ms); the
-    checksums let it refuse a damaged body without deserialising it (0.8 ms for
-    the complex model's, against 10 ms to deserialise the four a simulation used)."""
+    reader parses the one short line and reads only the Functions it deserialises
+    (JSON-parsing the 2.8 MB of the complex model's serialisations took 8 ms,
+    reading them 2 ms); the checksums let it refuse a damaged body without
+    deserialising it."""
     import tempfile
 
     import zlib
@@ -145,27 +164,41 @@ def _write_graph(path: Path, digest: str, tag: str, fns: dict, data: dict) -> No
     os.replace(fh.name, path)
 
 
-def _read_graph(path: Path, digest: str, lazy: tuple) -> tuple[dict, dict]:
+def _read_graph(path: Path, digest: str, lazy: tuple, recover) -> tuple[dict, dict]:
     """``(functions, data)`` of a file of :func:`_write_graph`; a ValueError (or the
-    error of a read or a deserialisation) for one that is not complete and whole:
-    every body is checked against its CRC-32, deferred or not, so a damaged graph
-    is rebuilt before any of it is used."""
+    error of a read or a deserialisation) for one that is not complete and whole.
+    Only the head is read for the Functions in ``lazy``: each one's body is read and
+    checked against its CRC-32 when it is loaded (``recover(name)`` builds it anew
+    where that fails); the others' bodies are checked before any is deserialised."""
+    with open(path, "rb") as fh:
+        if fh.readline() != _MAGIC:
+            raise ValueError(f"{path.name}: not a stored graph")
+        record = json.loads(fh.readline())
+        body = fh.tell()
+        if (record.get("digest") != digest
+                or os.fstat(fh.fileno()).st_size - body != record["size"]):
+            raise ValueError(f"{path.name}: another graph or an incomplete file")
+        texts = {k: _read_body(fh, path, k, body + start, size, crc)
+                 for k, (start, size, crc) in record["functions"].items() if k not in lazy}
+    fns = {k: ca.Function.deserialize(text.decode()) for k, text in texts.items()}
+    for k, (start, size, crc) in record["functions"].items():
+        if k in lazy:
+            fns[k] = DeferredFunction(functools.partial(_read_body, None, path, k,
+                                                        body + start, size, crc),
+                                      functools.partial(recover, k))
+    return fns, record["data"]
+
+
+def _read_body(fh, path: Path, name: str, offset: int, size: int, crc: int) -> bytes:
+    """The serialisation of ``name`` at ``offset`` in the open ``fh`` (None: opened
+    here), checked against its CRC-32 (a ValueError where it fails)."""
     import zlib
 
-    raw = path.read_bytes()
-    if not raw.startswith(_MAGIC):
-        raise ValueError(f"{path.name}: not a stored graph")
-    end = raw.index(b"\n", len(_MAGIC))
-    record = json.loads(raw[len(_MAGIC):end])
-    body = end + 1
-    if record.get("digest") != digest or len(raw) - body != record["size"]:
-        raise ValueError(f"{path.name}: another graph or an incomplete file")
-    texts = {}
-    for k, (start, size, crc) in record["functions"].items():
-        texts[k] = raw[body + start:body + start + size]
-        if zlib.crc32(texts[k]) != crc:
-            raise ValueError(f"{path.name}: the serialisation of {k!r} is damaged")
-    fns = {}
-    for k, text in texts.items():
-        fns[k] = DeferredFunction(text) if k in lazy else ca.Function.deserialize(text.decode())
-    return fns, record["data"]
+    if fh is None:
+        with open(path, "rb") as fh:
+            return _read_body(fh, path, name, offset, size, crc)
+    fh.seek(offset)
+    text = fh.read(size)
+    if len(text) != size or zlib.crc32(text) != crc:
+        raise ValueError(f"{path.name}: the serialisation of {name!r} is damaged")
+    return text
