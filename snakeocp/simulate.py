@@ -300,7 +300,7 @@ class _Run:
     def integrate(self, gait, t_all, x, progress):
         """Returns ``(t, x, stats, status, message)``; ``message`` is empty on success."""
         t0, tf = t_all[0], t_all[-1]
-        times, states = [t0], [x.copy()]
+        times, states = [np.array([t0])], [x.copy()[None, :]]    # one block per segment
         stats: dict = {"segments": 0, "wall_time": 0.0}
         status, message = Status.SUCCESS, ""
         wall0 = time.perf_counter()
@@ -316,15 +316,17 @@ class _Run:
             except KeyboardInterrupt:
                 status = Status.INTERRUPTED
         k = min(len(times), len(states))      # an interrupt between two appends
+        t_out, x_out = np.concatenate(times[:k]), np.concatenate(states[:k])
         if status is Status.INTERRUPTED:
-            message = (f"interrupted by the user at t = {times[k - 1]:.6g} s of "
-                       f"[{t0:.6g}, {tf:.6g}] s; the {k} samples reached are kept")
+            message = (f"interrupted by the user at t = {t_out[-1]:.6g} s of "
+                       f"[{t0:.6g}, {tf:.6g}] s; the {t_out.size} samples reached are kept")
         stats["wall_time"] = time.perf_counter() - wall0
-        return np.array(times[:k]), np.array(states[:k]), stats, status, message
+        return t_out, x_out, stats, status, message
 
     def segment(self, gait, t_all, x, ta, tb, phi0, times, states, stats, interrupt):
-        """Integrate ``[ta, tb]`` from ``x``, appending the output samples reached;
-        returns ``(status, message, x_end)``, ``x_end`` the last state reached."""
+        """Integrate ``[ta, tb]`` from ``x``, appending the output samples reached (one
+        block of times, one of states); returns ``(status, message, x_end)``, ``x_end``
+        the last state reached."""
         model, controller = self.model, self.controller
         g = gait_parameter_vector(gait, controller, model.n_links, phi0)
         inside = t_all[(t_all > ta + 1e-12) & (t_all < tb - 1e-12)]
@@ -336,8 +338,8 @@ class _Run:
         args = integrator_inputs(model, controller, self.solver, x, g, self.p, ta, tb - ta)
         xs, error, run_stats = _evaluate_into(F, args, model.n_x, len(pts))
         reached = len(xs)
-        times.extend(pts[:reached][keep[:reached]])
-        states.extend(xs[keep[:reached]])
+        times.append(pts[:reached][keep[:reached]])
+        states.append(xs[keep[:reached]])
         x_end = xs[-1] if reached else x
         for k, val in run_stats.items():
             if isinstance(val, (int, float)) and not isinstance(val, bool) and k.startswith("n"):
