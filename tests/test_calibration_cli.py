@@ -179,7 +179,10 @@ def test_gait_set_or_data_select_the_constant_fit_and_its_settings_rerun(
     assert rc in (0, 1) and "coefficients" in first
     written = out if first["success"] else tmp_path / "fit.partial.toml"
     settings = written.with_name(written.name + ".settings.toml").read_text()
-    for line in ('gait-set = "default"', "samples-per-period = 16", 'filter = "heading"',
+    # N and the sampling are the data's (4 links, 8 samples a period; the file records
+    # them: it said the defaults 10 and 16); the data hold no named gait set
+    for line in ('gait-set = "default"', "samples-per-period = 8", "links = 4",
+                 'filter = "heading"',
                  "substeps = 2", "bound-factor = 30.0", 'free = "c_t,c_n,mu_n,lambda_1,'
                  'lambda_2"', "# train-sobol = (unset)", "# heldout-seed = (unset)"):
         assert line in settings, line

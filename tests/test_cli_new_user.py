@@ -41,3 +41,51 @@ def test_sweep_with_a_current_runs_and_the_current_acts(tmp_path, capsys):
     # the current's projection on the heading (the robot turns a little): measured
     # +0.0484 m/s
     assert 0.04 < speeds["0.05"] - speeds["0"] <= 0.05, speeds
+
+
+# ------------------------------------------------- calibrate: an existing --data file
+@pytest.fixture(scope="module")
+def small_named_data(tmp_path_factory):
+    """Short runs (N = 4, 8 samples a period) named as the 'small' gait set."""
+    import math
+
+    from snakeocp.calibration import GaitSpec, gait_set, generate_data
+
+    kw = dict(periods=4, turns=((2, 3, 1 / 6),), velocity_window=(1.0, 2.0))
+    specs = [GaitSpec(g.name, g.pattern, math.radians(20), role=g.role, **kw)
+             for g in gait_set("small")]
+    data = generate_data(specs, n_links=4, samples_per_period=8)
+    return data.to_netcdf(tmp_path_factory.mktemp("cal") / "small.nc")
+
+
+@pytest.mark.parametrize("option, named", [(["--links", "6"], "--links 6"),
+                                           (["--samples-per-period", "16"],
+                                            "--samples-per-period 16"),
+                                           (["--gait-set", "default"], "--gait-set default")])
+def test_calibrate_refuses_options_its_data_contradict(small_named_data, tmp_path, capsys,
+                                                        option, named):
+    """With an existing --data file, --links, --samples-per-period and --gait-set were
+    ignored without a word (and the settings file recorded them as if they had run):
+    now a contradiction is refused with exit 2, naming the option and the data's value."""
+    out = tmp_path / "c.toml"
+    assert main(["calibrate", "--data", str(small_named_data), "--out", str(out), "--json",
+                 *option]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "Traceback" not in captured.err
+    line = captured.err.strip().splitlines()[-1]
+    assert named in line and "the data in" in line, line
+    assert not out.exists()
+
+
+def test_calibrate_records_what_its_data_set(small_named_data, tmp_path, capsys):
+    """Left out, N, the sampling and the gait set are the data's, and the settings file
+    says so (it said links = 10, samples-per-period = 16, gait-set = "default")."""
+    out = tmp_path / "c.toml"
+    rc = main(["calibrate", "--data", str(small_named_data), "--out", str(out), "--json",
+               "--no-identifiability", "--max-iter", "30"])
+    res = json.loads(capsys.readouterr().out)
+    assert rc == (0 if res["success"] else 1)
+    written = out if res["success"] else tmp_path / "c.partial.toml"
+    settings = written.with_name(written.name + ".settings.toml").read_text()
+    for line in ("links = 4", "samples-per-period = 8", 'gait-set = "small"'):
+        assert line in settings.splitlines(), line

@@ -6,8 +6,8 @@ import contextlib
 import math
 from pathlib import Path
 
-from ._common import (IterationLog, Progress, add_json_flag, declared_model, emit_json, info,
-                      record_resolved, warn, warn_all)
+from ._common import (IterationLog, Progress, add_json_flag, declared_model, emit_json, given,
+                      info, record_resolved, warn, warn_all)
 from ._interrupt import save_on_hard_stop
 from ._output import Output, atomic_write, partial_path
 
@@ -56,7 +56,8 @@ def register(sub) -> None:
                     "gaits (the recommended calibration; --out fitted.toml writes the file "
                     "that --params reads). --constant fits one set of constants instead, by "
                     "multiple shooting with IPOPT (for comparison).")
-    p.add_argument("--links", type=int, default=10, help="number of links N (default 10)")
+    p.add_argument("--links", type=int,
+                   help="number of links N (default 10; with an existing --data file, its N)")
     p.add_argument("--out", metavar="FILE", help="write the fitted schedule or coefficients "
                    "(.toml or .json)")
     kind = p.add_mutually_exclusive_group()
@@ -185,6 +186,9 @@ def resolve_fit(args) -> str:
     record_resolved(args, **unset)
     if constant and not args.constant:
         info(f"calibrate: {flag(selectors[0])} selects the constant fit (--constant)")
+    if args.links is None:       # the constant fit's data file may set it (_check_data)
+        args.links = 10
+        record_resolved(args, links=10)
     return "constant" if constant else "schedule"
 
 
@@ -314,6 +318,35 @@ def _interrupted(args, result) -> int:
     return 130
 
 
+def _check_data(args, data) -> None:
+    """Data read from ``--data`` set N, the sampling and the gait set: ``--links``,
+    ``--samples-per-period`` or ``--gait-set`` given otherwise are refused (they
+    would be ignored), and left out they take the data's values, recorded so that
+    the settings file describes the run that was made (data of no named gait set,
+    made in Python, leave ``--gait-set`` as it is: it only names what to generate).
+
+    Args:
+        args: the parsed arguments (updated in place).
+        data: the :class:`~snakeocp.calibration.CalibrationData` read.
+    """
+    from ..calibration import GAIT_SETS, gait_set
+
+    names = [r.spec.name for r in data.runs]
+    sets = [k for k in sorted(GAIT_SETS) if [g.name for g in gait_set(k)] == names]
+    held = {"links": data.n_links, "samples_per_period": data.samples_per_period,
+            "gait_set": sets[0] if sets else None}
+    for dest, have in held.items():
+        if have is None:
+            continue
+        flag = "--" + dest.replace("_", "-")
+        if given(args, dest) and getattr(args, dest) != have:
+            raise ValueError(f"{flag} {getattr(args, dest)}: the data in {args.data} have "
+                             f"{flag[2:]} {have}; give {flag} {have}, or another --data to "
+                             "generate new data")
+        setattr(args, dest, have)
+        record_resolved(args, **{dest: have})
+
+
 def _data(args):
     """The reference runs: read from ``--data`` if that file exists, else generated
     (and written to ``--data`` when given)."""
@@ -322,6 +355,7 @@ def _data(args):
     if args.data and Path(args.data).exists():
         data = CalibrationData.from_netcdf(args.data)
         info(f"read {len(data.runs)} runs from {args.data}")
+        _check_data(args, data)
         return data
     from ..status import SolveInterrupted
 
