@@ -89,3 +89,22 @@ def test_calibrate_records_what_its_data_set(small_named_data, tmp_path, capsys)
     settings = written.with_name(written.name + ".settings.toml").read_text()
     for line in ("links = 4", "samples-per-period = 8", 'gait-set = "small"'):
         assert line in settings.splitlines(), line
+
+
+# ------------------------------------------------------ two outputs, one file name
+@pytest.mark.parametrize("second", [["--heatmap", "mean_forward_velocity:alpha:omega={}"],
+                                    ["--pareto", "{}"]])
+def test_two_outputs_may_not_name_one_file(tmp_path, capsys, second):
+    """Two heat maps (or a heat map and the Pareto plot) named alike: the second
+    replaced the first, a result of the same run lost; now refused before the run."""
+    png = tmp_path / "f.png"
+    out = tmp_path / "s.jsonl"
+    rc = main(["sweep", "--model", "control-oriented", "--grid", "alpha=0.03,0.05",
+               "--grid", "omega=1,2", "--periods", "3", "--average-periods", "2",
+               "--workers", "1", "--out", str(out),
+               "--heatmap", f"mean_power:alpha:omega={png}",
+               *[a.format(tmp_path / "." / "f.png") for a in second]])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err
+    assert "also named by --heatmap" in err.strip().splitlines()[-1], err
+    assert list(tmp_path.iterdir()) == []

@@ -9,7 +9,8 @@ and a message naming the option:
   command cannot write (``--out o.nc`` where only CSV is written);
 - a folder that does not exist or cannot be written to (checked on the nearest
   existing folder when the command creates its folders itself);
-- a path that is also an input of the run (``--params coef.toml --out coef.toml``);
+- a path that is also an input of the run (``--params coef.toml --out coef.toml``), or
+  that two outputs name (``--heatmap A=f.png --heatmap B=f.png``);
 - an existing file, unless snakeocp wrote it (its ``<file>.settings.toml`` beside
   it says so) or ``--overwrite`` is given.
 
@@ -128,6 +129,7 @@ def check_outputs(args, outputs: dict, *, values: dict | None = None) -> None:
     """
     overwrite = bool(getattr(args, "overwrite", False))
     inputs = _input_paths(args, outputs)
+    named: dict[str, str] = {}           # each output file of the run, and its option
     for dest, spec in outputs.items():
         option = _flag(dest)
         val = (values or {}).get(dest, getattr(args, dest, None))
@@ -137,6 +139,11 @@ def check_outputs(args, outputs: dict, *, values: dict | None = None) -> None:
             if not str(v).strip():
                 raise ValueError(f"{option}: the path is empty")
             p = Path(v)
+            key = os.path.realpath(p)
+            if key in named:      # the later file would replace the earlier one
+                raise ValueError(f"{option} {p}: also named by {named[key]}; give each "
+                                 "output its own file")
+            named[key] = option
             if spec.kind == "input-or-output" and p.is_file():
                 continue
             if spec.kind == "dir":
