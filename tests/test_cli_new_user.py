@@ -108,3 +108,29 @@ def test_two_outputs_may_not_name_one_file(tmp_path, capsys, second):
     assert rc == 2 and "Traceback" not in err
     assert "also named by --heatmap" in err.strip().splitlines()[-1], err
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------- a rerun from a result's settings file, changed
+def test_a_changed_rerun_may_not_replace_the_result_of_its_settings_file(tmp_path, capsys):
+    """``--config a.csv.settings.toml`` with a setting changed on the command line used
+    to replace a.csv and leave the settings file (an input, never rewritten) beside it
+    describing the run before; now refused. A rerun as recorded (or changing only how
+    it reports) still replaces it; another --out takes the change."""
+    out = tmp_path / "a.csv"
+    base = ["simulate", "--model", "control-oriented", "--t-final", "1", "--dt", "0.1"]
+    assert main(base + ["--out", str(out)]) == 0
+    settings = out.with_name("a.csv.settings.toml")
+    before = (out.read_bytes(), settings.read_bytes())
+    capsys.readouterr()
+    rc = main(["simulate", "--config", str(settings), "--t-final", "2"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err
+    line = err.strip().splitlines()[-1]
+    assert "--out" in line and "--t-final" in line and "--config" in line, line
+    assert (out.read_bytes(), settings.read_bytes()) == before
+    assert main(["simulate", "--config", str(settings), "--json", "--no-progress"]) == 0
+    assert settings.read_bytes() == before[1]
+    other = tmp_path / "b.csv"
+    assert main(["simulate", "--config", str(settings), "--t-final", "2",
+                 "--out", str(other)]) == 0
+    assert 't-final = 2.0' in other.with_name("b.csv.settings.toml").read_text()

@@ -309,7 +309,7 @@ def parse_command(parser: argparse.ArgumentParser, command: str, argv: list[str]
     unset = {a.dest: _Unset() for a in actions.values()}
     ns = argparse.Namespace(**unset)
     ns = parser.parse_args(argv, namespace=ns)
-    settings, chosen = {}, set()
+    settings, chosen, changed = {}, set(), set()
     for name, a in actions.items():
         val = getattr(ns, a.dest)
         given = val is not unset[a.dest]
@@ -326,16 +326,25 @@ def parse_command(parser: argparse.ArgumentParser, command: str, argv: list[str]
                 val = a.type(val)
             raw = val
         setattr(ns, a.dest, val)
-        kind = _kind(a)
-        if kind == "flag":             # the key says whether the option is "on"
-            raw = (not val) if isinstance(a, argparse._StoreFalseAction) else bool(val)
-        elif kind == "const":
-            raw = val == a.const
-        settings[name] = tomlable(raw)
+        settings[name] = _setting(a, val, raw)
+        if given and known.config and (a.dest not in file_values or settings[name] != _setting(
+                a, file_values[a.dest], file_raw[name])):
+            changed.add(a.dest)
     ns.command = command
     ns.given_options = frozenset(chosen)    # set on the command line or in the file
+    ns.config_changes = frozenset(changed)  # set on the command line, unlike the file
     return ns, {"settings": settings, "config": known.config,
                 "before": snapshot_outputs(ns, actions)}
+
+
+def _setting(a: argparse.Action, val, raw):
+    """The settings file's value of option ``a`` holding ``val`` (``raw`` as written)."""
+    kind = _kind(a)
+    if kind == "flag":             # the key says whether the option is "on"
+        raw = (not val) if isinstance(a, argparse._StoreFalseAction) else bool(val)
+    elif kind == "const":
+        raw = val == a.const
+    return tomlable(raw)
 
 
 def _check_finite(a: argparse.Action, name: str, val) -> None:

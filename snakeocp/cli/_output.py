@@ -12,7 +12,9 @@ and a message naming the option:
 - a path that is also an input of the run (``--params coef.toml --out coef.toml``), or
   that two outputs name (``--heatmap A=f.png --heatmap B=f.png``);
 - an existing file, unless snakeocp wrote it (its ``<file>.settings.toml`` beside
-  it says so) or ``--overwrite`` is given.
+  it says so) or ``--overwrite`` is given;
+- a result whose settings file is the ``--config`` of this run when the command line
+  changes a setting (the settings file, an input, would no longer describe it).
 
 Results are written through :func:`atomic_write`: into a temporary file in the
 same folder, moved over the asked name with :func:`os.replace` once complete, so
@@ -164,6 +166,8 @@ def check_outputs(args, outputs: dict, *, values: dict | None = None) -> None:
                 raise ValueError(f"{option} {p}: unknown suffix {p.suffix or '(none)'!r}; "
                                  f"this command writes {', '.join(spec.suffixes)}")
             _writable_folder(p, option, spec.create_parents)
+            if p.exists() and spec.kind == "file":
+                _check_rerun(args, outputs, option, p)
             if p.exists() and spec.kind != "store":
                 if not os.access(p, os.W_OK):
                     raise ValueError(f"{option} {p}: the file is not writable")
@@ -171,6 +175,24 @@ def check_outputs(args, outputs: dict, *, values: dict | None = None) -> None:
                     raise ValueError(f"{option} {p}: the file exists and snakeocp did not "
                                      "write it (no settings file beside it); give "
                                      "--overwrite to replace it, or another name")
+
+
+#: options that change how a run reports, not what it computes
+_PRESENTATION = {"json", "no_progress", "overwrite"}
+
+
+def _check_rerun(args, outputs: dict, option: str, p: Path) -> None:
+    """Refuse replacing ``p`` when its settings file is the ``--config`` this run reads
+    and the command line changes a setting: the file is an input (never rewritten),
+    so it would describe another run than the result beside it."""
+    config = getattr(args, "config", None)
+    changes = set(getattr(args, "config_changes", ())) - set(outputs) - _PRESENTATION
+    if config and changes and _same(p.with_name(p.name + ".settings.toml"), Path(config)):
+        raise ValueError(f"{option} {p}: its settings file {config} is this run's --config "
+                         f"and the command line changes "
+                         f"{', '.join(sorted(_flag(d) for d in changes))}: the result would "
+                         f"no longer match its settings (an input, never rewritten); give "
+                         f"another {option}")
 
 
 @contextlib.contextmanager
