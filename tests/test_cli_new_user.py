@@ -134,3 +134,16 @@ def test_a_changed_rerun_may_not_replace_the_result_of_its_settings_file(tmp_pat
     assert main(["simulate", "--config", str(settings), "--t-final", "2",
                  "--out", str(other)]) == 0
     assert 't-final = 2.0' in other.with_name("b.csv.settings.toml").read_text()
+
+
+# ------------------------------------------------ reproduce into a folder in use
+def test_reproduce_keeps_files_it_did_not_write(tmp_path, capsys):
+    """``reproduce --out DIR`` replaced a summary.json (or fig5.png, ...) that snakeocp
+    had not written there; now refused as a file output is (exit 2 before the run),
+    unless --overwrite."""
+    mine = tmp_path / "summary.json"
+    mine.write_text("my notes\n")
+    assert main(["reproduce", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "--overwrite" in err.strip().splitlines()[-1], err
+    assert mine.read_text() == "my notes\n" and sorted(tmp_path.iterdir()) == [mine]

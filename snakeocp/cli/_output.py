@@ -51,20 +51,29 @@ class Output:
             file the command appends to and resumes from, so an existing one is
             expected); ``"input-or-output"`` (read if it exists, else written).
         create_parents: the command creates missing folders itself.
+        files: for a ``"dir"``, the names of the files the command writes in it (an
+            existing one that snakeocp did not write is refused as a file would be).
     """
 
     suffixes: tuple[str, ...] = ()
     kind: str = "file"
     create_parents: bool = False
+    files: tuple[str, ...] = ()
 
 
 def _flag(dest: str) -> str:
     return "--" + dest.replace("_", "-")
 
 
-def written_by_snakeocp(path) -> bool:
-    """True if ``path`` has a snakeocp settings file beside it (so snakeocp wrote it)."""
-    beside = Path(path).with_name(Path(path).name + ".settings.toml")
+def written_by_snakeocp(path, folder: bool = False) -> bool:
+    """True if ``path`` has a snakeocp settings file beside it (so snakeocp wrote it).
+
+    Args:
+        path: the file (or, with ``folder``, the folder: its ``settings.toml``).
+        folder: ``path`` is an output folder.
+    """
+    beside = (Path(path) / "settings.toml" if folder
+              else Path(path).with_name(Path(path).name + ".settings.toml"))
     try:
         with beside.open() as fh:
             return fh.readline().startswith(SETTINGS_HEADER)
@@ -155,6 +164,11 @@ def check_outputs(args, outputs: dict, *, values: dict | None = None) -> None:
                 _writable_folder(target, option, True)
                 if p.exists() and not os.access(p, os.W_OK | os.X_OK):
                     raise ValueError(f"{option} {p}: the folder is not writable")
+                found = [p / f for f in spec.files if (p / f).exists()]
+                if found and not (overwrite or written_by_snakeocp(p, folder=True)):
+                    raise ValueError(f"{option} {p}: {found[0]} exists and snakeocp did not "
+                                     "write it (no settings.toml in the folder); give "
+                                     "--overwrite to replace it, or another folder")
                 continue
             if p.is_dir():
                 raise ValueError(f"{option} {p}: is a folder; give a file name")

@@ -25,7 +25,9 @@ def register(sub) -> None:
 
 
 #: the folder this command fills (checked before the run, see snakeocp.cli._output)
-OUTPUTS = {"out": Output(kind="dir")}
+OUTPUTS = {"out": Output(kind="dir", files=(
+    "fig5.png", "fig6.png", "summary.json", "summary.md",
+    *(f"{fig}_{m}.csv" for fig in ("fig5", "fig6") for m in ("complex", "control-oriented"))))}
 
 
 def run(args) -> int:
