@@ -266,3 +266,37 @@ def test_help_is_laid_out_as_argparse_does_without_importing_shutil(monkeypatch)
         assert ours == sub.format_help(), name
     for name, modules in _modules_after_each_help().items():
         assert "shutil" not in modules, name
+
+
+def test_the_program_ends_at_once_with_its_output_and_exit_handlers(tmp_path):
+    """``snakeocp`` as the program ends without the interpreter's teardown
+    (cli.exit_now): its JSON, an exit handler's line and what a C library left in
+    C's stdio buffer all reach a pipe, and the exit status is the command's (0, and
+    2 for a bad option value); with another thread alive it exits as usual."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = ("import atexit, ctypes, sys, threading\n"
+            "ctypes.CDLL(None).printf(b'from C\\n')\n"
+            "atexit.register(lambda: print('exit handler ran'))\n"
+            "if sys.argv[1] == 'thread':\n"
+            "    threading.Thread(target=__import__('time').sleep, args=(0.3,)).start()\n"
+            "sys.argv = ['snakeocp'] + sys.argv[2:]\n"
+            "from snakeocp.cli import main\n"
+            "sys.exit(main())\n")
+    env = dict(os.environ, SNAKEOCP_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("PYTHONUNBUFFERED", None)           # which leaves C's stdout unbuffered too
+    for thread in ("none", "thread"):
+        done = subprocess.run([sys.executable, "-c", code, thread, "cache", "info", "--json"],
+                              capture_output=True, text=True, env=env, timeout=60)
+        assert done.returncode == 0, done.stderr
+        lines = done.stdout.splitlines()
+        assert json.loads(next(x for x in lines if x.startswith("{")))["entries"] == 0
+        assert "exit handler ran" in lines and "from C" in lines, (thread, lines)
+    bad = subprocess.run([sys.executable, "-c", code, "none", "simulate", "--model", "complex",
+                          "--t-final", "-1", "--json"], capture_output=True, text=True,
+                         env=env, timeout=60)
+    assert bad.returncode == 2 and "--t-final" in bad.stderr, bad.stderr
+    assert "exit handler ran" in bad.stdout.splitlines()

@@ -114,11 +114,11 @@ def main(argv=None) -> int:
     Run as the program (``argv`` None: the ``snakeocp`` script, ``python -m
     snakeocp``), the objects made by the imports, and at the end every object
     left, are frozen out of the garbage collector's reach (:func:`gc.freeze`):
-    its collections during the run then do not walk the modules, and the
-    interpreter's exit does not walk what the run leaves (about 20 ms of CPU of
-    a Fig. 5 simulation). Exit handlers and flushing run as usual; a reference
-    cycle left at the exit is freed by the operating system instead of the
-    collector.
+    its collections during the run then do not walk the modules. Then the
+    process ends at once (:func:`exit_now`): stdout and stderr flushed, the exit
+    handlers run, and no teardown of the interpreter's modules and objects, which
+    the operating system frees (7 ms of CPU of a Fig. 5 simulation), unless
+    another thread still runs (then it returns and exits as usual).
 
     Args:
         argv: the arguments after the program name (default ``sys.argv[1:]``).
@@ -128,9 +128,42 @@ def main(argv=None) -> int:
     import gc
 
     try:
-        return _main(list(sys.argv[1:]), gc.freeze)
+        status = _main(list(sys.argv[1:]), gc.freeze)
     finally:
         gc.freeze()
+    exit_now(status)
+    return status
+
+
+def exit_now(status: int) -> None:
+    """End the process with ``status`` without tearing the interpreter down: flush
+    Python's stdout and stderr and C's stdio buffers, run the :mod:`atexit`
+    handlers, then :func:`os._exit`. Returns (doing nothing) when another thread
+    is alive or flushing fails (a closed pipe: the usual exit then reports it).
+
+    Args:
+        status: the exit status.
+    """
+    import threading
+
+    if threading.active_count() > 1:
+        return
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError, AttributeError):
+        return
+    import atexit
+    import ctypes
+
+    atexit._run_exitfuncs()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        ctypes.CDLL(None).fflush(None)      # what C libraries printed, buffered
+    except (OSError, ValueError, AttributeError):
+        return
+    os._exit(status)
 
 
 def _main(argv: list, imported=None) -> int:
