@@ -147,3 +147,16 @@ def test_reproduce_keeps_files_it_did_not_write(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "Traceback" not in err and "--overwrite" in err.strip().splitlines()[-1], err
     assert mine.read_text() == "my notes\n" and sorted(tmp_path.iterdir()) == [mine]
+
+
+# ---------------------------------------------- follow-path: a failure in words
+def test_follow_path_says_why_its_integrator_failed(capsys):
+    """An integral gain far too large (sigma = 1e9 m/s) stops IDAS at the start: the
+    message said '.../idas_interface.cpp:620: IDACalcIC returned "IDA_CONV_FAIL".
+    Consult IDAS documentation.'; now the reason in words, as simulate's."""
+    rc = main(["follow-path", "--model", "control-oriented", "--guidance", "ilos",
+               "--sigma", "1e9", "--t-final", "5", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 1 and out["status"] != "success"
+    assert ".cpp" not in out["message"] and "Consult" not in out["message"], out["message"]
+    assert "the Newton iteration of the implicit solver failed" in out["message"]

@@ -27,6 +27,7 @@ from ..closedloop.outer import (outer_integrator_inputs, outer_loop_functions,
                                 outer_segment_integrator)
 from ..gaits import Gait, JointPD, gait_parameter_vector
 from ..models.base import Model
+from ..simulate import explain_failure
 from ..status import RAISE_ON_FAILURE, SolveFailure, Status, check_result
 from ..trajectory import Trajectory
 from .paths import Path
@@ -206,7 +207,7 @@ class _EventRun:
                 y, j = self._chunk(t_grid, j, y, pts)
             except RuntimeError as err:
                 return (f"the integrator failed after t = {self.times[-1]:.6g} s: "
-                        f"{str(err).strip().splitlines()[-1]}")
+                        f"{explain_failure(err, self.tols[2])}")
             if progress is not None:
                 progress(float(t_grid[j]), float(t_grid[-1]))
         return ""
