@@ -160,3 +160,14 @@ def test_follow_path_says_why_its_integrator_failed(capsys):
     assert rc == 1 and out["status"] != "success"
     assert ".cpp" not in out["message"] and "Consult" not in out["message"], out["message"]
     assert "the Newton iteration of the implicit solver failed" in out["message"]
+
+
+def test_stability_says_why_its_integrator_failed(capsys):
+    """A gait of 0.001 deg/s (a period of 100 h) stops IDAS in the shooting: the
+    message was CasADi's file and line; now the reason in words."""
+    rc = main(["stability", "--model", "complex", "--pattern", "eel", "--omega-deg",
+               "0.001", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 1
+    assert ".cpp" not in out["status"] and "Consult" not in out["status"], out["status"]
+    assert out["status"].startswith("failed: the integrator failed during shooting: the ")

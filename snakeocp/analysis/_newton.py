@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..simulate import explain_failure
 from ..status import Status, watch_interrupts
 
 __all__ = ["NewtonShooting"]
@@ -38,7 +39,7 @@ class NewtonShooting:
                 last = self.history[-1] if self.history else float("nan")
                 self._stop(Status.INTEGRATOR_FAILED,
                            f"the integrator failed during shooting: "
-                           f"{str(err).strip().splitlines()[-1]}; last residual {last:.3e}")
+                           f"{explain_failure(err, 200000)}; last residual {last:.3e}")
 
     def _interrupted(self) -> None:
         last = self.history[-1] if self.history else float("nan")

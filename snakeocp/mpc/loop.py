@@ -30,6 +30,7 @@ from ..closedloop import commanded_acceleration_dae
 from ..gaits import Gait
 from ..models.base import Model
 from ..models.layout import REVOLUTE
+from ..simulate import explain_failure
 from ..status import RAISE_ON_FAILURE, SolveFailure, Status, check_result
 from ..trajectory import Trajectory
 from .estimate import command_map, state_map
@@ -43,6 +44,10 @@ __all__ = ["MpcResult", "MpcError", "run_mpc", "plant_step_integrator", "initial
 
 #: the RAM 2016 eel-like gait (issue 13): the shape the path objective keeps
 RAM2016_GAIT = Gait("eel", math.radians(40.0), math.radians(120.0), math.radians(40.0))
+
+
+#: IDAS's most steps over one control sample of the plant
+PLANT_MAX_STEPS = 100000
 
 
 class MpcError(SolveFailure):
@@ -69,7 +74,7 @@ def plant_step_integrator(plant: Model, dt: float, samples: int, rtol: float = 1
         dae.update(p=ca.vertcat(p, ubar))
         grid = [dt * (j + 1) / samples for j in range(samples)]
         opts = {"abstol": atol, "reltol": rtol, "calc_ic": True, "suppress_algebraic": True,
-                "max_num_steps": 100000}
+                "max_num_steps": PLANT_MAX_STEPS}
         return compiled.integrator(f"mpc_plant_{plant.name.replace('-', '_')}", "idas", dae,
                                    0.0, grid, opts)
 
@@ -332,7 +337,7 @@ class _Loop:
             except RuntimeError as err:
                 return Status.INTEGRATOR_FAILED, (
                     f"the plant's integrator failed after t = {tk:.6g} s: "
-                    f"{str(err).strip().splitlines()[-1]}")
+                    f"{explain_failure(err, PLANT_MAX_STEPS)}")
             X = np.array(res["xf"]).T
             self._adapt_power_map(np.vstack([x[None, :], X]), ubar)
             self.ts += [tk + dt * (j + 1) / samples for j in range(samples)]

@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import metrics
 from ..closedloop import commanded_acceleration_dae
-from ..simulate import simulate
+from ..simulate import explain_failure, simulate
 from ..status import Status
 from ..trajectory import Trajectory
 from .collocation import DirectCollocation
@@ -84,7 +84,7 @@ def _freeform_period(sol: GaitSolution, m: int) -> Trajectory:
             r = F(x0=x, z0=z0, p=np.concatenate([p, A.ravel(order="F"), [tr.h * T]]))
         except RuntimeError as err:
             status = Status.INTEGRATOR_FAILED
-            message = f"IDAS failed in interval {k}: {str(err).splitlines()[-1]}"
+            message = f"IDAS failed in interval {k}: {explain_failure(err, 100000)}"
             break
         xs, zs = np.array(r["xf"]).T, np.array(r["zf"]).T
         if u_first is None:
