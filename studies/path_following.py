@@ -3,8 +3,9 @@
     python studies/path_following.py [--quick] [--out out/path_following]
 
 From the RAM 2016 start (at rest, CM at (0, 1.97) m, heading -88.3 deg, joint
-PD k_p = 200, k_d = 50, look-ahead 2.5 robot lengths): the eel-like 40 deg and
-lateral 30 deg gaits on both models, overlaid; LOS against ILOS under the
+PD k_p = 200, k_d = 50, the default design: look-ahead 3 robot lengths, heading
+through a notch at the gait frequency): the eel-like 40 deg and lateral 30 deg
+gaits on both models, overlaid; LOS against ILOS under the
 current V = (0, 0.05) m/s; and a map of the convergence time over the
 look-ahead distance (0.5 to 4 robot lengths) and the ILOS gain sigma. Numbers
 go to stdout and ``summary.json``, figures to ``--out``. ``--quick`` runs the

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from snakeocp.gaits import JointPD
-from snakeocp.guidance import (design_line_of_sight, find_path_orbit, linear_los_matrix,
-                               linear_los_poles, turning_coefficients, turning_response)
+from snakeocp.guidance import (find_path_orbit, linear_los_matrix, linear_los_poles,
+                               turning_coefficients, turning_response)
 
 A, B = turning_coefficients()
 
@@ -29,9 +29,11 @@ def lateral():
     return path_following_setup("control-oriented", pattern="lateral")
 
 
-def _law(setup, **kw):
-    return design_line_of_sight(setup.model, setup.gait, setup.controller, setup.params,
-                                speed=setup.speed, **kw)
+def _law(setup):
+    """The law that (L5) models: the first design's (raw heading, triple pole)."""
+    from snakeocp.guidance.experiments import first_design
+
+    return first_design(setup).law
 
 
 @pytest.mark.parametrize("sideslip", [0.0, 0.7, -0.9])
@@ -103,13 +105,13 @@ def test_the_sideslip_is_what_the_linear_loop_needs_to_match_the_floquet_pair(la
     """The slowest pair of the linear loop, with the sideslip and the along-path
     speed measured on the model, is the slowest Floquet pair of the converged LOS
     orbit (log(mu)/T) to 0.01 1/s; without the sideslip it is off by more than 0.03."""
-    s = lateral
+    s, law = lateral, _law(lateral)
     T = s.gait.period
     from snakeocp.guidance.experiments import run_setup
 
-    res = run_setup(s, t_final=40 * T, dt=T / 60)
+    res = run_setup(s, t_final=40 * T, dt=T / 60, law=law)
     y = np.concatenate([res.trajectory.x[-1], res.outer_states[-1]])
-    orbit = find_path_orbit(s.model, s.gait, s.law, params=s.params, controller=s.controller,
+    orbit = find_path_orbit(s.model, s.gait, law, params=s.params, controller=s.controller,
                             initial=y)
     mu = next(f for f in orbit.floquet if not f["trivial"])
     rate = np.log(complex(mu["real"], abs(mu["imag"]))) / T
@@ -117,7 +119,7 @@ def test_the_sideslip_is_what_the_linear_loop_needs_to_match_the_floquet_pair(la
     slip = turning_response(s.model, s.gait, s.controller, s.params).sideslip_per_offset
 
     def slowest(c):
-        z = linear_los_poles(A, B, U, s.law, sideslip=c, controller=s.controller)[0]
+        z = linear_los_poles(A, B, U, law, sideslip=c, controller=s.controller)[0]
         return complex(z.real, abs(z.imag))
 
     assert abs(slowest(slip) - rate) < 0.01, (slowest(slip), rate)
@@ -138,7 +140,7 @@ def test_turn_drag_in_the_loop_is_the_schedules_coefficients_at_the_laws_offset(
     from snakeocp.guidance import start_state
 
     s = lateral
-    plain = s.law
+    plain = _law(s)
     drag = dataclasses.replace(plain, turn_drag=6.0, amplitude=s.gait.amplitude)
     assert plain.structure != drag.structure and len(drag.param_names) == 10
     m, p = s.model, s.model.params_vector(s.params)

@@ -250,6 +250,64 @@ def test_default_design_puts_the_linearised_los_loop_poles_together():
     assert np.allclose(poles, -3 * U / delta, atol=1e-4)      # a triple root: 1e-12 ** (1/3)
 
 
+def test_default_heading_loop_is_separated_from_the_los_pole_and_capped_by_the_gait():
+    """(L6): w_n = 10 U / Delta puts (L3)'s slow pole at -1.25 U / Delta and the heading
+    pair more than 6 times faster (the approach is the LOS pole's); w_n never exceeds
+    omega / 3.5, and design_line_of_sight uses this loop and the notch at omega."""
+    from snakeocp.guidance import heading_loop
+
+    a, b = turning_coefficients()
+    omega = math.radians(120.0)
+    for U, delta in ((0.2, 4.2), (0.25, 4.2), (0.15, 3.0)):
+        wn, zeta = heading_loop(U, delta, omega)
+        assert wn == pytest.approx(10 * U / delta, rel=1e-14) and wn < omega / 3.5
+        h = HeadingController.design(U, natural_frequency=wn, damping=zeta)
+        A = np.array([[0.0, U, 0.0],
+                      [0.0, 0.0, 1.0],
+                      [-b * U * h.k_theta / delta, -b * U * h.k_theta, -a - b * U * h.k_omega]])
+        poles = sorted(np.linalg.eigvals(A), key=lambda z: -z.real)
+        assert poles[0].imag == 0 and -1.26 < poles[0].real * delta / U < -1.24
+        assert all(z.real < 6.4 * poles[0].real for z in poles[1:])
+    assert heading_loop(0.39, 4.2, omega)[0] == pytest.approx(omega / 3.5, rel=1e-14)
+    co = make_model("control-oriented")
+    law = design_line_of_sight(co, _gait(co), speed=0.2)
+    assert law.lookahead == pytest.approx(3 * 1.4, rel=1e-12)
+    assert (law.notch_frequency, law.notch_quality) == (omega, 1.0)
+    assert design_line_of_sight(co, _gait(co), speed=0.2, notch_quality=None).state_names == ()
+
+
+def test_heading_notch_is_the_band_pass_complement(co):
+    """(F2): with the notch the law's states z, z' obey z'' + (w/Q) z' + w^2 z = (w/Q)
+    theta_dot and the heading fed back is theta - z: a heading sin(w t) has the
+    band-pass's steady state z = sin(w t) (gain 1, no phase at w), so the fed-back
+    heading and rate vanish there; the states start at zero."""
+    gait = _gait(co)
+    w0 = gait.frequency
+    law = design_line_of_sight(co, gait, speed=0.3, notch_quality=0.7)
+    assert law.state_names == ("heading_notch", "heading_notch_rate")
+    fns = outer_loop_functions(co, law)
+    p = co.default_params
+    g = np.zeros(6 + co.n_links - 1)
+    wvec = law.parameter_vector([0.0, 0.0, 0.0])
+    x0 = start_state(co, (0.0, 0.5), heading=0.0)
+    i_th, i_vth = co.state_names.index("theta"), co.state_names.index("v_theta")
+    for t in (0.3, 1.1, 2.0):
+        x = x0.copy()
+        x[i_th], x[i_vth] = math.sin(w0 * t), w0 * math.cos(w0 * t)
+        xi = np.array([math.sin(w0 * t), w0 * math.cos(w0 * t)])
+        y = np.concatenate([x, xi])
+        ydot = np.array(fns["ydot"](t, y, g, wvec, p)).ravel()
+        assert ydot[-2] == pytest.approx(xi[1], abs=1e-12)
+        assert ydot[-1] == pytest.approx(-w0**2 * xi[0], abs=1e-12)
+        sig = fns["signals"](t=t, y=y, g=g, w=wvec, p=p)
+        fed_back = float(sig["heading_error"]) + float(sig["heading_reference"])
+        assert abs(fed_back) < 1e-12
+    with pytest.raises(ValueError, match="notch"):
+        LineOfSight(3.0, HeadingController(0.1), notch_frequency=-1.0)
+    with pytest.raises(ValueError, match="notch"):
+        LineOfSight(3.0, HeadingController(0.1), notch_frequency=2.0, notch_quality=0.0)
+
+
 def test_follow_path_command_json_and_bad_input(tmp_path, capsys):
     from snakeocp.cli import main
 
@@ -348,32 +406,17 @@ def fitted_schedule():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("pattern", [
-    pytest.param("eel", marks=pytest.mark.xfail(
-        strict=True, reason="passed with the schedule of 7294d7d (25.85 s against "
-        "23.1 s, 1.12x); the turn-drag refit of cbefe5f, which improves the held-out "
-        "heading of issue 12 (max 13.08 -> 8.37 deg), raises the control-oriented "
-        "steady turning rate per offset (eel 1.678 against the complex 1.636 1/s per "
-        "rad) and the loop creeps in: 31.7 s, 1.37x. With the complex model's sideslip, "
-        "straight speed and turning rate imposed it still overshoots to -0.062 m "
-        "(docs/path-following.md, section 9)")),
-    pytest.param("lateral", marks=pytest.mark.xfail(
-        strict=True, reason="measured with the schedule of 7294d7d: the control-oriented "
-        "model converges in 27.05 s, the complex one in 18.4 s (1.47x; with cbefe5f's "
-        "turn-drag schedule 29.0 s, 1.58x); from a steadily "
-        "swimming start 24.05 s against 16.15 s (1.49x), so not the start from rest. "
-        "The sideslip in a turn has the opposite sign (complex -0.84, control-oriented "
-        "+0.56 rad per rad of phi_0; eq. (40) keeps it positive for any positive "
-        "coefficients), which makes the complex loop's slowest pair oscillate 5x more "
-        "(test_the_sideslip_explains_the_two_models_path_following_loops; "
-        "docs/path-following.md, section 9)"))])
+@pytest.mark.parametrize("pattern", ["eel", "lateral"])
 def test_calibrated_control_oriented_converges_within_20_percent_of_the_complex_model(
         setups, fitted_schedule, pattern):
     """Issue 13: with the calibrated file (gait schedule at the commanded gait, phi_0
     through the schedule's amplitude map, U the scheduled model's speed) the
     control-oriented model's convergence time is within 20 % of the complex
-    model's (eel: 25.85 s against 23.1 s measured; with the paper's coefficients
-    0.48x, as it swims 1.9x faster)."""
+    model's, with the default design (Delta = 3 robot lengths, the heading loop (L6),
+    the heading through the notch (F2)); measured on the schedule of d32534b: eel
+    67.25 s against 60.65 s (1.11), lateral 56.2 s against 50.75 s (1.11). The first
+    design (triple pole, raw heading, 2.5 robot lengths) gave 1.37 and 1.58
+    (docs/path-following.md, section 9)."""
     from snakeocp.guidance.experiments import path_following_setup
 
     tc = _converge(setups("complex", pattern), 250.0)
@@ -400,20 +443,21 @@ def _slowest_floquet_rate(setup, periods=40):
 
 @pytest.mark.slow
 def test_the_sideslip_explains_the_two_models_path_following_loops(setups, fitted_schedule):
-    """Lateral 30 deg, LOS: the linear loop (L5)/(H1)/(41) with the schedule's turning
-    time constant a, and each model's own steady turning rate (b = a R / U), sideslip
-    and along-path speed gives each model's slowest Floquet pair to 0.005 1/s
-    (measured on the schedule of 7294d7d: complex -0.1425 +- 0.0563i against -0.1403 +-
-    0.0584i, control-oriented -0.1364 +- 0.0111i against -0.1366 +- 0.0099i). The
-    sideslips have opposite signs (the complex model's CM moves out of the turn, the
+    """Lateral 30 deg, LOS with the first design (raw heading, triple pole, 2.5 robot
+    lengths): the linear loop (L5)/(H1)/(41) with the schedule's turning time constant
+    a, and each model's own steady turning rate (b = a R / U), sideslip and along-path
+    speed gives each model's slowest Floquet pair to 0.005 1/s (measured on the
+    schedule of 7294d7d: complex -0.1425 +- 0.0563i against -0.1403 +- 0.0584i,
+    control-oriented -0.1364 +- 0.0111i against -0.1366 +- 0.0099i). The sideslips
+    have opposite signs (the complex model's CM moves out of the turn, the
     control-oriented model's into it), and with the other model's sideslip the linear
     loop misses each pair (by 0.020 and 0.032 1/s)."""
     from snakeocp.guidance import linear_los_poles, turning_response
-    from snakeocp.guidance.experiments import path_following_setup
+    from snakeocp.guidance.experiments import first_design, path_following_setup
 
-    co = path_following_setup("control-oriented", pattern="lateral", schedule=fitted_schedule,
-                              turn_drag=False)
-    cx = setups("complex", "lateral")
+    co = first_design(path_following_setup("control-oriented", pattern="lateral",
+                                           schedule=fitted_schedule, turn_drag=False))
+    cx = first_design(setups("complex", "lateral"))
     a = co.params.lambda_1 / (1 + co.params.lambda_3)
     turns = {s is co: turning_response(s.model, s.gait, s.controller, s.params,
                                        offset_map=s.law.offset_map) for s in (cx, co)}
@@ -473,13 +517,13 @@ def test_schedule_sets_gait_coefficients_offset_map_and_design_speed():
     plain = path_following_setup("control-oriented", pattern="lateral")
     assert abs(setup.speed / plain.speed - 1) > 0.05
     m = setup.model
-    x, xi = ca.SX.sym("x", m.n_x), ca.SX.sym("xi", 0)
+    x, xi = ca.SX.sym("x", m.n_x), ca.SX.sym("xi", len(setup.law.state_names))
     w, p = ca.SX.sym("w", len(setup.law.param_names)), ca.SX.sym("p", m.n_p)
     ex = setup.law.expressions(m, 0.0, x, xi, w, p)
-    f = ca.Function("f", [x, w, p], [ex["joint_offset"],
-                                     ex["signals"]["joint_offset_equivalent_rad"]])
+    f = ca.Function("f", [x, xi, w, p], [ex["joint_offset"],
+                                         ex["signals"]["joint_offset_equivalent_rad"]])
     rng = np.random.default_rng(3)
-    off, phi0 = f(0.3 * rng.standard_normal(m.n_x),
+    off, phi0 = f(0.3 * rng.standard_normal(m.n_x), 0.1 * rng.standard_normal(xi.shape[0]),
                   setup.law.parameter_vector([0.0, 0.0, 0.0]), m.params_vector(setup.params))
     assert abs(float(phi0)) > 1e-3
     assert float(off) == pytest.approx(2 * kappa * float(phi0), rel=1e-12)

@@ -63,10 +63,14 @@ def register(sub) -> None:
                         "the complex model's joint angle and phi_0 mapped to metres by the "
                         "same map")
     p.add_argument("--natural-frequency", type=float,
-                   help="heading loop natural frequency w_n [rad/s] (default 3 sqrt(3) U / "
-                        "Delta: the linearised LOS loop's three poles at -3 U / Delta)")
+                   help="heading loop natural frequency w_n [rad/s] (default min(10 U / "
+                        "Delta, omega / 3.5): the heading loop well separated from the LOS "
+                        "loop's slow pole, well below the gait frequency)")
     p.add_argument("--damping", type=float,
-                   help="heading loop damping ratio zeta (default sqrt(3)/2, idem)")
+                   help="heading loop damping ratio zeta (default sqrt(3)/2)")
+    p.add_argument("--notch-quality", type=float, default=1.0,
+                   help="quality factor Q of the notch at the gait frequency through which "
+                        "the heading is fed back (default 1; 0: the raw heading)")
     p.add_argument("--offset-limit-deg", type=float, default=20.0,
                    help="saturation of phi_0 [deg, revolute-equivalent] (default 20)")
     p.add_argument("--speed", type=float,
@@ -108,6 +112,8 @@ def _check(args) -> None:
     if not args.dt > 0:
         raise ValueError(f"--dt must be > 0 s, got {args.dt}")
     check_run_size(args.t_final, args.dt, args.links)
+    if not (math.isfinite(args.notch_quality) and args.notch_quality >= 0):
+        raise ValueError(f"--notch-quality must be >= 0 (0: no notch), got {args.notch_quality}")
     if not 0 < args.offset_limit_deg < 90:
         raise ValueError(f"--offset-limit-deg must be in (0, 90), got {args.offset_limit_deg}")
 
@@ -122,7 +128,7 @@ def run(args) -> int:
 
     from ..gaits import JointPD
     from ..guidance import HeadingController, find_path_orbit
-    from ..guidance.design import triple_pole
+    from ..guidance.design import heading_loop
     from ..guidance.experiments import path_following_setup, run_setup
     from ..models.layout import REVOLUTE
 
@@ -137,9 +143,9 @@ def run(args) -> int:
         omega_deg=args.omega_deg, beta_deg=args.beta_deg, guidance=args.guidance,
         lookahead=args.lookahead, integral_gain=args.sigma, current=args.current,
         params=params, controller=JointPD(args.kp, args.kd), speed=args.speed,
-        n_links=args.links, schedule=schedule)
+        n_links=args.links, schedule=schedule, notch_quality=args.notch_quality or None)
     scheduled = _schedule_details(setup.scheduled)
-    wn, zeta = triple_pole(setup.speed, setup.law.lookahead)
+    wn, zeta = heading_loop(setup.speed, setup.law.lookahead, setup.gait.frequency)
     heading = HeadingController.design(
         setup.speed, natural_frequency=wn if args.natural_frequency is None
         else args.natural_frequency, damping=zeta if args.damping is None else args.damping,

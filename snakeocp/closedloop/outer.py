@@ -122,7 +122,7 @@ def _build_outer_functions(model: Model, law, kind: str) -> dict:
 
 def outer_segment_integrator(model: Model, law, kind: str, grid: tuple[float, ...],
                              rtol: float, atol: float, max_steps: int, *,
-                             sensitivities: bool = False) -> ca.Function:
+                             sensitivities: bool = False, calc_ic: bool = True) -> ca.Function:
     """IDAS integrator of the outer closed loop over ``[t_a, t_a + duration]``.
 
     Normalised time ``tau in [0, 1]``, parameter vector ``[p; g; w; t_a;
@@ -141,14 +141,18 @@ def outer_segment_integrator(model: Model, law, kind: str, grid: tuple[float, ..
             sensitivities (which need derivatives of the DAE's Jacobian) work;
             otherwise its right-hand side is compiled C where compilation is on
             (:func:`snakeocp.compiled.integrator`).
+        calc_ic: let IDAS correct ``z0`` (IDACalcIC) before integrating; False
+            trusts the consistent ``z0`` of :func:`outer_integrator_inputs`.
     """
-    key = ("outer_integrator", kind, law.structure, grid, rtol, atol, max_steps, sensitivities)
+    key: tuple = ("outer_integrator", kind, law.structure, grid, rtol, atol, max_steps,
+                  sensitivities) + (() if calc_ic else ("no_calc_ic",))
     return model.cached(key, lambda: _new_outer_integrator(model, law, kind, grid, rtol,
-                                                           atol, max_steps, sensitivities))
+                                                           atol, max_steps, sensitivities,
+                                                           calc_ic))
 
 
 def _new_outer_integrator(model, law, kind, grid, rtol, atol, max_steps,
-                          sensitivities) -> ca.Function:
+                          sensitivities, calc_ic=True) -> ca.Function:
     tau = ca.SX.sym("tau")
     _, x, xi, g, w, p = outer_loop_symbols(model, law)
     seg = ca.SX.sym("seg", 2)                       # [t_start, duration]
@@ -165,7 +169,7 @@ def _new_outer_integrator(model, law, kind, grid, rtol, atol, max_steps,
     dae["ode"] = ca.vertcat(dae["ode"], seg[1] * xidot)
     dae.update(p=ca.vertcat(p, g, w, seg), t=tau)
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps,
-            "calc_ic": True, "suppress_algebraic": True}
+            "calc_ic": bool(calc_ic), "suppress_algebraic": True}
     name = re.sub(r"[\W_]+", "_", f"{model.name}_outer_{kind}_{law.structure}").strip("_")
     if sensitivities:
         return ca.integrator(name, "idas", dae, 0.0, list(grid), opts)

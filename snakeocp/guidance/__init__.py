@@ -18,7 +18,7 @@ docs/path-following.md.
 """
 
 from .design import (DEFAULT_LOOKAHEAD_LENGTHS, GUIDANCE_KINDS, design_line_of_sight,
-                     gait_speed, robot_length, triple_pole)
+                     gait_speed, heading_loop, robot_length, triple_pole)
 from .follow import PathFollowingError, check_headway, follow_path, start_state
 from .result import CONVERGENCE_THRESHOLD, PathFollowingResult, convergence_time, period_mean
 from .laws import (DEFAULT_OFFSET_LIMIT, HeadingController, LineOfSight,
@@ -30,8 +30,8 @@ from .stability import (PathOrbit, PathOrbitError, find_path_orbit,
 
 __all__ = ["Path", "PathError", "load_path", "LineOfSight", "HeadingController",
            "DEFAULT_OFFSET_LIMIT", "heading_rate_expression", "turning_coefficients",
-           "wrap_angle", "design_line_of_sight", "triple_pole", "gait_speed", "robot_length",
-           "GUIDANCE_KINDS", "DEFAULT_LOOKAHEAD_LENGTHS", "follow_path",
+           "wrap_angle", "design_line_of_sight", "triple_pole", "heading_loop", "gait_speed",
+           "robot_length", "GUIDANCE_KINDS", "DEFAULT_LOOKAHEAD_LENGTHS", "follow_path",
            "PathFollowingResult", "PathFollowingError", "check_headway",
            "convergence_time", "period_mean", "start_state", "CONVERGENCE_THRESHOLD",
            "PathOrbit", "PathOrbitError", "find_path_orbit", "path_period_map",

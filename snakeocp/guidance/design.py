@@ -14,13 +14,23 @@ from ..gaits import Gait, JointPD
 from ..models.base import Model
 from .laws import DEFAULT_OFFSET_LIMIT, HeadingController, LineOfSight
 
-__all__ = ["gait_speed", "robot_length", "design_line_of_sight", "triple_pole", "GUIDANCE_KINDS",
-           "DEFAULT_LOOKAHEAD_LENGTHS"]
+__all__ = ["gait_speed", "robot_length", "design_line_of_sight", "triple_pole", "heading_loop",
+           "GUIDANCE_KINDS", "DEFAULT_LOOKAHEAD_LENGTHS", "HEADING_SEPARATION",
+           "HEADING_BANDWIDTH", "DEFAULT_NOTCH_QUALITY"]
 
 GUIDANCE_KINDS = ("los", "ilos")
 
 #: default look-ahead distance in robot lengths (RAM 2016: "larger than twice")
-DEFAULT_LOOKAHEAD_LENGTHS = 2.5
+DEFAULT_LOOKAHEAD_LENGTHS = 3.0
+
+#: the heading loop's natural frequency in units of the LOS rate U / Delta (L6)
+HEADING_SEPARATION = 10.0
+
+#: ... and at most this fraction of the gait frequency (the averaging behind (40f))
+HEADING_BANDWIDTH = 1.0 / 3.5
+
+#: quality factor of the notch at the gait frequency on the heading (F2)
+DEFAULT_NOTCH_QUALITY = 1.0
 
 
 def robot_length(model: Model, params=None) -> float:
@@ -81,20 +91,37 @@ def triple_pole(speed: float, lookahead: float) -> tuple[float, float]:
     return 3.0 * math.sqrt(3.0) * speed / lookahead, math.sqrt(3.0) / 2.0
 
 
+def heading_loop(speed: float, lookahead: float, gait_frequency: float) -> tuple[float, float]:
+    """``(w_n, zeta)`` of the default heading loop (L6): ``w_n = 10 U / Delta``, so that
+    the linearised LOS loop (L3) has its slow pole at ``-1.25 U / Delta`` and the
+    heading pair 6.4 times faster, but at most ``omega / 3.5`` (well below the gait
+    frequency, where the averaging behind (40f) holds and the notch's lag is small);
+    ``zeta = sqrt(3) / 2``.
+
+    Args:
+        speed: U [m/s].
+        lookahead: Delta [m].
+        gait_frequency: omega [rad/s].
+    """
+    wn = min(HEADING_SEPARATION * speed / lookahead, HEADING_BANDWIDTH * gait_frequency)
+    return wn, math.sqrt(3.0) / 2.0
+
+
 def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = None,
                          params=None, *, guidance: str = "los", lookahead: float | None = None,
                          integral_gain: float | None = None, speed: float | None = None,
                          natural_frequency: float | None = None, damping: float | None = None,
                          offset_limit: float = DEFAULT_OFFSET_LIMIT,
-                         offset_map: float | None = None,
-                         turn_drag: float = 0.0) -> LineOfSight:
+                         offset_map: float | None = None, turn_drag: float = 0.0,
+                         notch_quality: float | None = DEFAULT_NOTCH_QUALITY) -> LineOfSight:
     """LOS or ILOS with the heading controller designed on (40f) at the gait's speed.
 
-    Defaults (docs/path-following.md): ``Delta`` = 2.5 robot lengths;
-    ``w_n = 3 sqrt(3) U / Delta`` and ``zeta = sqrt(3)/2``, which put the three
-    poles of the linearised LOS loop (L3) together at ``-3 U / Delta``, the
-    fastest response without overshoot that the look-ahead allows;
-    ``sigma = U / 4``, the critically damped linearised ILOS loop (G5).
+    Defaults (docs/path-following.md): ``Delta`` = 3 robot lengths; the heading
+    loop of :func:`heading_loop` (L6), ``w_n = min(10 U / Delta, omega / 3.5)``,
+    ``zeta = sqrt(3)/2``: the LOS loop's slow pole near ``-U / Delta`` governs the
+    approach, with the heading loop well separated from it; the heading through a
+    notch at the gait frequency (F2, ``Q = 1``); ``sigma = U / 4``, the critically
+    damped linearised ILOS loop (G5).
 
     Args:
         model, gait, controller, params: the closed loop the law will run on.
@@ -110,6 +137,8 @@ def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = 
         turn_drag: a gait schedule's turn drag kappa (0: none), applied with the
             gait's amplitude (:class:`LineOfSight`); the design is unchanged by it
             (the design speed is the straight gait's).
+        notch_quality: Q of the notch on the heading at the gait frequency
+            (:class:`LineOfSight`'s ``notch_frequency``), > 0; None: the raw heading.
     """
     if guidance not in GUIDANCE_KINDS:
         raise ValueError(f"guidance must be one of {GUIDANCE_KINDS}, got {guidance!r}")
@@ -123,7 +152,7 @@ def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = 
         raise ValueError(f"{what}: nothing to steer")
     delta = (DEFAULT_LOOKAHEAD_LENGTHS * robot_length(model, params) if lookahead is None
              else float(lookahead))
-    wn, zeta = triple_pole(U, delta)
+    wn, zeta = heading_loop(U, delta, gait.frequency)
     try:
         heading = HeadingController.design(
             U, natural_frequency=wn if natural_frequency is None else natural_frequency,
@@ -131,12 +160,14 @@ def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = 
     except ValueError as err:
         raise ValueError(f"{err} (lookahead Delta = {delta!r} m, design speed U = {U!r} "
                          "m/s)") from None
-    drag = {"turn_drag": float(turn_drag), "amplitude": float(gait.amplitude)} if turn_drag \
+    extra = {"turn_drag": float(turn_drag), "amplitude": float(gait.amplitude)} if turn_drag \
         else {}
+    if notch_quality is not None:
+        extra.update(notch_frequency=float(gait.frequency), notch_quality=float(notch_quality))
     if guidance == "los":
         if integral_gain:
             raise ValueError("an integral gain sigma needs guidance='ilos'")
-        return LineOfSight(delta, heading, design_speed=U, offset_map=offset_map, **drag)
+        return LineOfSight(delta, heading, design_speed=U, offset_map=offset_map, **extra)
     sigma = 0.25 * U if integral_gain is None else float(integral_gain)
     return LineOfSight(delta, heading, sigma, integral=True, design_speed=U,
-                       offset_map=offset_map, **drag)
+                       offset_map=offset_map, **extra)

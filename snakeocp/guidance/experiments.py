@@ -33,12 +33,13 @@ from ..models import cached_model, complex_model, control_oriented_model, make_m
 from ..models.base import Model
 from ..models.layout import REVOLUTE
 from ..params import canonical_model_name, paper_params
-from .design import design_line_of_sight, gait_speed
+from .design import (DEFAULT_NOTCH_QUALITY, design_line_of_sight, gait_speed, robot_length,
+                     triple_pole)
 from .follow import follow_path
 from .paths import Path
 
 __all__ = ["RAM2016_START", "PathFollowingSetup", "path_following_setup", "current_options",
-           "run_setup", "convergence_map"]
+           "run_setup", "convergence_map", "first_design"]
 
 #: the RAM 2016 start: CM position [m] and heading [rad]
 RAM2016_START = {"start_position": (0.0, 1.97), "start_heading": math.radians(-88.3)}
@@ -93,7 +94,9 @@ def path_following_setup(model: str, *, pattern: str = "eel", alpha_deg: float |
                          integral_gain: float | None = None, current=None,
                          params=None, controller: JointPD | None = None,
                          speed: float | None = None, n_links: int = 10,
-                         schedule=None, turn_drag: bool = True) -> PathFollowingSetup:
+                         schedule=None, turn_drag: bool = True,
+                         notch_quality: float | None = DEFAULT_NOTCH_QUALITY
+                         ) -> PathFollowingSetup:
     """Build a scenario of issue 13.
 
     Args:
@@ -117,6 +120,8 @@ def path_following_setup(model: str, *, pattern: str = "eel", alpha_deg: float |
             (:class:`~snakeocp.calibration.schedule.EnvelopeWarning`).
         turn_drag: apply the schedule's turn drag (its offset-dependent c_t) with
             the law's offset; False: the straight-swimming coefficients throughout.
+        notch_quality: Q of the notch on the heading at the gait frequency; None: the
+            raw heading (:func:`~snakeocp.guidance.design_line_of_sight`).
     """
     name = canonical_model_name(model) or model
     amp = math.radians(_GAITS[pattern] if alpha_deg is None else alpha_deg)
@@ -149,8 +154,32 @@ def path_following_setup(model: str, *, pattern: str = "eel", alpha_deg: float |
                                offset_map=None if scheduled is None
                                else scheduled.amplitude_map,
                                turn_drag=0.0 if scheduled is None or not turn_drag
-                               else scheduled.turn_drag)
+                               else scheduled.turn_drag, notch_quality=notch_quality)
     return PathFollowingSetup(m, gait, law, params, controller, U, scheduled)
+
+
+def first_design(setup: PathFollowingSetup) -> PathFollowingSetup:
+    """The setup with the law of the first design (docs/path-following.md, sections 5
+    and 9): the raw heading, the triple-pole heading loop (L4) and ``Delta`` = 2.5
+    robot lengths, the rest (integral gain rule, offset map, turn drag) as the
+    setup's. The linear loop (L5) models this law; issue 16's MPC was compared with
+    its ILOS.
+
+    Args:
+        setup: the scenario.
+    """
+    import dataclasses
+
+    law = setup.law
+    delta = 2.5 * robot_length(setup.model, setup.params)
+    wn, zeta = triple_pole(setup.speed, delta)
+    first = design_line_of_sight(setup.model, setup.gait, setup.controller, setup.params,
+                                 guidance=law.name, lookahead=delta, speed=setup.speed,
+                                 natural_frequency=wn, damping=zeta,
+                                 offset_limit=law.heading.offset_limit,
+                                 offset_map=law.offset_map, turn_drag=law.turn_drag,
+                                 notch_quality=None)
+    return dataclasses.replace(setup, law=first)
 
 
 def _schedule_point(name, schedule, pattern, alpha, omega, beta, controller, n_links):

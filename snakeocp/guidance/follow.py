@@ -165,8 +165,9 @@ class _EventRun:
         self.waypoint_times = [None] * (0 if path.line else path.n_segments)
         self.i_pos = model.planar.position
 
-    def _F(self, grid):
-        return outer_segment_integrator(self.model, self.law, self.kind, grid, *self.tols)
+    def _F(self, grid, calc_ic=True):
+        return outer_segment_integrator(self.model, self.law, self.kind, grid, *self.tols,
+                                        calc_ic=calc_ic)
 
     def _w(self):
         return self.law.parameter_vector(self.path.segment_parameters(self.k))
@@ -183,9 +184,18 @@ class _EventRun:
             if "IDACalcIC" not in str(err):
                 raise
             # IDACalcIC can fail its line search on a z0 that is already consistent
-            # to rounding (seen at a waypoint event): start it a hair away
-            args["z0"] = args["z0"] * (1 + 1e-7) + 1e-9
-            return np.array(self._F(grid)(**args)["xf"]).T
+            # to rounding (seen at a waypoint event, and at chunk restarts of the
+            # complex model with the heading notch): start it a hair away, and if
+            # its line search fails again, trust the consistent z0, skip IDACalcIC
+            z0 = args["z0"]
+            args["z0"] = z0 * (1 + 1e-7) + 1e-9
+            try:
+                return np.array(self._F(grid)(**args)["xf"]).T
+            except RuntimeError as again:
+                if "IDA_LINESEARCH_FAIL" not in str(again):
+                    raise
+            args["z0"] = z0
+            return np.array(self._F(grid, calc_ic=False)(**args)["xf"]).T
 
     def _switch_value(self, y):
         if not self.path.switches(self.k) or self.waypoint_times[self.k] is not None:

@@ -188,6 +188,13 @@ class LineOfSight:
             (docs/calibration.md; a model with ``c_t`` and ``c_n`` coefficients).
         amplitude: alpha of that ratio, the gait's amplitude in the model's joint
             unit (needed when ``turn_drag > 0``).
+        notch_frequency: the frequency omega_c [rad/s] of a notch filter on the
+            heading (>= 0; 0: none; the gait frequency removes the mean link angle's
+            oscillation): the band-pass states ``z'' + (omega_c/Q) z' + omega_c^2 z =
+            (omega_c/Q) theta_dot`` (F2), started at rest (zero, as every law
+            state in :func:`~snakeocp.guidance.follow_path`), and (H4)/(H5) use
+            ``theta - z`` and ``theta_dot - z'``.
+        notch_quality: the notch's quality factor Q, > 0.
     """
 
     lookahead: float
@@ -198,6 +205,8 @@ class LineOfSight:
     offset_map: float | None = None
     turn_drag: float = 0.0
     amplitude: float | None = None
+    notch_frequency: float = 0.0
+    notch_quality: float = 1.0
 
     def __post_init__(self):
         d = self.lookahead
@@ -220,6 +229,10 @@ class LineOfSight:
             raise ValueError(f"turn_drag (kappa) must be >= 0, got {kappa!r}")
         if kappa > 0 and not (amp is not None and math.isfinite(amp) and amp != 0):
             raise ValueError(f"a turn drag needs the gait's amplitude (nonzero), got {amp!r}")
+        wc, q = self.notch_frequency, self.notch_quality
+        if not (math.isfinite(wc) and wc >= 0 and math.isfinite(q) and q > 0):
+            raise ValueError(f"notch_frequency must be >= 0 rad/s and notch_quality > 0, "
+                             f"got {wc!r}, {q!r}")
 
     @property
     def name(self) -> str:
@@ -227,20 +240,23 @@ class LineOfSight:
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        return ("y_int",) if self.integral else ()
+        return (("y_int",) if self.integral else ()) + \
+            (("heading_notch", "heading_notch_rate") if self.notch_frequency > 0 else ())
 
     @property
     def param_names(self) -> tuple[str, ...]:
         names = ("x_k", "y_k", "gamma_k", "lookahead", "integral_gain", "k_theta",
                  "k_omega", "offset_limit")
-        return names + (("turn_drag", "amplitude") if self.turn_drag > 0 else ())
+        return (names + (("turn_drag", "amplitude") if self.turn_drag > 0 else ())
+                + (("notch_frequency", "notch_quality") if self.notch_frequency > 0 else ()))
 
     @property
     def structure(self):
         out = ("line_of_sight", self.integral)
         if self.offset_map is not None:
             out += ("offset_map", repr(self.offset_map))
-        return out + (("turn_drag",) if self.turn_drag > 0 else ())
+        return (out + (("turn_drag",) if self.turn_drag > 0 else ())
+                + (("notch",) if self.notch_frequency > 0 else ()))
 
     def parameter_vector(self, segment) -> np.ndarray:
         """``w``: the segment ``[x_k, y_k, gamma_k]`` and the gains.
@@ -251,19 +267,20 @@ class LineOfSight:
         """
         h = self.heading
         extra = [self.turn_drag, self.amplitude] if self.turn_drag > 0 else []
+        extra += [self.notch_frequency, self.notch_quality] if self.notch_frequency > 0 else []
         return np.concatenate([np.asarray(segment, dtype=float).ravel(),
                                [self.lookahead, self.integral_gain, h.k_theta, h.k_omega,
                                 h.offset_limit], extra])
 
     def expressions(self, model, t, x, xi, w, p) -> dict:
-        """(P1), (G1), (G2), (H4), (H5) at ``(t, x, xi)``; see
+        """(P1), (G1), (G2), (H4), (H5), (F2) at ``(t, x, xi)``; see
         :mod:`snakeocp.closedloop.outer` for the interface.
 
         Args:
             model: the model (its outputs ``cm_position``, ``heading``).
             t: time (unused: the law is autonomous).
             x: the robot's state.
-            xi: ``[y_int]`` for ILOS, empty for LOS.
+            xi: ``[y_int]`` for ILOS, then ``z, z'`` with a notch.
             w: the parameter vector of :meth:`parameter_vector`.
             p: the coefficients.
         """
@@ -272,16 +289,21 @@ class LineOfSight:
         e = -(pos[0] - xk) * ca.sin(gamma) + (pos[1] - yk) * ca.cos(gamma)        # (P1)
         shifted = e + sigma * xi[0] if self.integral else e
         theta_ref = gamma - ca.atan(shifted / delta)                               # (G1)
-        xidot = (ca.vertcat(delta * e / (shifted**2 + delta**2)) if self.integral  # (G2)
-                 else ca.SX(0, 1))
+        xidot = [delta * e / (shifted**2 + delta**2)] if self.integral else []     # (G2)
         theta = model.output("heading", x, p=p)
+        rate = heading_rate_expression(model, x, p)
+        if self.notch_frequency > 0:
+            j = int(self.integral)
+            z, zdot, wc, q = xi[j], xi[j + 1], w[-2], w[-1]
+            xidot += [zdot, wc / q * (rate - zdot) - wc**2 * z]                    # (F2)
+            theta, rate = theta - z, rate - zdot
         e_theta = wrap_angle(theta - theta_ref)                                    # (H4)
-        raw = -(k_th * e_theta + k_om * heading_rate_expression(model, x, p))
+        raw = -(k_th * e_theta + k_om * rate)
         phi0 = lim * ca.tanh(raw / lim)                                            # (H5)
         offset = (REVOLUTE.equivalent_amplitude(phi0, model.joint) if self.offset_map is None
                   else self.offset_map * phi0)
         out = {"joint_offset": offset,
-               "state_derivative": xidot,
+               "state_derivative": ca.vertcat(*xidot) if xidot else ca.SX(0, 1),
                "signals": {"cross_track_error": e, "heading_reference": theta_ref,
                            "heading_error": e_theta,
                            "joint_offset_equivalent_rad": phi0}}
