@@ -171,3 +171,18 @@ def test_stability_says_why_its_integrator_failed(capsys):
     assert rc == 1
     assert ".cpp" not in out["status"] and "Consult" not in out["status"], out["status"]
     assert out["status"].startswith("failed: the integrator failed during shooting: the ")
+
+
+# ------------------------------------------- refusals in the options' own words
+@pytest.mark.parametrize("argv, named", [
+    (["optimise-gait", "--model", "control-oriented", "--pattern", "lateral", "--objective",
+      "speed", "--omega-min", "3", "--omega-max", "1"], "--omega-min and --omega-max"),
+    (["optimise-gait", "--model", "complex", "--pattern", "lateral", "--objective",
+      "power"], "needs --speed"),
+    (["mpc", "--max-iter", "0"], "--max-iter must be")])
+def test_refusals_name_the_option(argv, named, capsys):
+    """These were refused in the API's words (frequency_bounds, 'needs speed',
+    max_iter), which name no option the user typed."""
+    assert main(argv) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert named in line, line

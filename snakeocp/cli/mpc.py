@@ -112,6 +112,8 @@ def _check(args) -> None:
         raise ValueError(f"--horizon must be > 0 s, got {args.horizon}")
     if args.links < 2:
         raise ValueError(f"--links must be an integer >= 2, got {args.links}")
+    if args.max_iter < 1:
+        raise ValueError(f"--max-iter must be an integer >= 1, got {args.max_iter}")
     horizon = 3.0 if args.horizon is None else args.horizon     # about one gait period
     if horizon * args.rate > MAX_STAGES:
         raise ValueError(f"--horizon {horizon:g} s at --rate {args.rate:g} Hz is "

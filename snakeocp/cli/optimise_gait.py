@@ -249,6 +249,12 @@ def _problem(args):
 
     if args.links < 2:
         raise ValueError(f"--links must be an integer >= 2, got {args.links}")
+    if not 0 < args.omega_min < args.omega_max:     # in the option's words, not the API's
+        raise ValueError(f"--omega-min and --omega-max must satisfy 0 < omega-min < "
+                         f"omega-max [rad/s], got {args.omega_min:g} and {args.omega_max:g}")
+    if args.objective == "power" and args.speed is None:
+        raise ValueError("--objective power (least mean power at a required speed) needs "
+                         "--speed, the required mean forward velocity [m/s]")
     schedule = load_schedule_arg(args)
     if schedule is None:
         max_amp = joint_value(args.max_amplitude_deg, args.max_amplitude, None,
