@@ -121,6 +121,12 @@ def _check_recovery(known, recovered):
         assert r["heading_error_deg"] < 0.05    # deg; the turns reach ~5-15 deg
         # the paper's coefficients do not reproduce the synthetic data (negative control)
         assert abs(row["paper"]["speed_error_percent"]) > 5.0
+    # the whole fit checked on its own training gaits, each left out of stage 2
+    loo = report["training_leave_one_out"]
+    assert len(loo["rows"]) == len(train)
+    assert loo["summary"]["max_abs_speed_error_percent"] < 1.0
+    assert loo["summary"]["max_abs_power_error_percent"] < 1.0
+    assert loo["summary"]["max_heading_error_deg"] < 0.05
     for spec in held:
         want, got = known.values(spec.point), fitted.values(spec.point)
         for q in recovered:
@@ -128,6 +134,38 @@ def _check_recovery(known, recovered):
         if "turn_drag" not in want:
             assert got["turn_drag"] < 0.2      # c_t +0.8 % at most in the turns
     return fitted
+
+
+def test_stage2_left_one_out_is_the_fit_without_that_gait():
+    """leave_one_out_values (hat matrix) against an explicit least-squares refit of
+    every quantity on the other gaits of the pattern, kappa on the first pass's
+    values; with noisy values a left-out prediction is not the in-sample one."""
+    from snakeocp.calibration.schedule import QUANTITIES, monomials, normalise
+    from snakeocp.calibration.schedule_fit import GaitFit, leave_one_out_values
+
+    rng = np.random.default_rng(4)
+    fits, first = [], []
+    for pat in PATTERNS:
+        for i, (a, w, b) in enumerate(rng.uniform([8, 60, 20], [30, 180, 60], (12, 3))):
+            spec = RunSpec(GaitPoint.from_degrees(pat, a, w, b), 10.0, (), f"{pat}-{i}")
+            v = {q: float(np.exp(rng.normal(0.0, 0.3) + a / 30)) for q in QUANTITIES}
+            fits.append(GaitFit(spec, {**v, "turn_drag": 2.0}, 0.0, 0.0, 0))
+            first.append(GaitFit(spec, {**v, "turn_drag": float(np.exp(rng.normal()))}, 0, 0, 0))
+    line = LogPolynomial(monomials(1), (0.0,) * 4)       # only the terms are used
+    schedule = Schedule({pat: {q: line for q in (*QUANTITIES, "turn_drag")} for pat in PATTERNS})
+    got = leave_one_out_values(fits, schedule, first)
+    for i, f in enumerate(fits):
+        mine = [j for j, g in enumerate(fits) if g.spec.point.pattern == f.spec.point.pattern]
+        u = normalise(f.spec.point)
+        for q in (*QUANTITIES, "turn_drag"):
+            src = first if q == "turn_drag" else fits
+            fitted = {}
+            for label, use in (("out", [j for j in mine if j != i]), ("in", mine)):
+                X = LogPolynomial.basis(line.terms, [normalise(fits[j].spec.point) for j in use])
+                coef, *_ = np.linalg.lstsq(X, np.log([src[j].values[q] for j in use]), rcond=None)
+                fitted[label] = LogPolynomial(line.terms, tuple(coef))(u)
+            assert got[i][q] == pytest.approx(fitted["out"], rel=1e-9), (i, q)
+            assert abs(math.log(got[i][q] / fitted["in"])) > 1e-4, (i, q)
 
 
 def test_complex_reference_path_runs_and_round_trips(tmp_path):

@@ -45,7 +45,8 @@ STAGE1_FREE = MAP_AND_TURNING + ("turn_drag",)
 
 __all__ = ["GaitFit", "fit_gait", "fit_schedule", "constant_schedule", "evaluate", "validate",
            "calibrate_schedule", "RunSpec", "Reference", "training_design", "heldout_design",
-           "reference_run", "heading_error", "axis_sweep"]
+           "reference_run", "heading_error", "axis_sweep", "leave_one_out_values",
+           "training_leave_one_out"]
 
 
 def _loo(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
@@ -179,20 +180,75 @@ def validate(schedules: dict, refs: list[Reference], *, model=None,
                 f"{row[lab]['heading_error_deg']:.2f} deg / "
                 f"{row[lab]['power_error_percent']:+.1f} %"
                 for lab in schedules))
-    summary = {}
-    for label in schedules:
-        get = lambda key: np.array([abs(r[label][key]) for r in rows])
-        summary[label] = {"max_abs_speed_error_percent": float(get("speed_error_percent").max()),
-                          "max_heading_error_deg": float(get("heading_error_deg").max()),
-                          "max_abs_power_error_percent": float(get("power_error_percent").max()),
-                          "mean_abs_speed_error_percent": float(get("speed_error_percent").mean()),
-                          "mean_heading_error_deg": float(get("heading_error_deg").mean()),
-                          "mean_abs_power_error_percent": float(get("power_error_percent").mean()),
-                          "within_acceptance": int(sum(
-                              abs(r[label]["speed_error_percent"]) <= 3
-                              and r[label]["heading_error_deg"] <= 2
-                              and abs(r[label]["power_error_percent"]) <= 5 for r in rows))}
-    return {"heldout": rows, "summary": summary}
+    return {"heldout": rows, "summary": {lab: _summary([r[lab] for r in rows])
+                                         for lab in schedules}}
+
+
+def _summary(errors: list[dict]) -> dict:
+    """Largest and mean errors of :func:`evaluate`'s results, and how many are within
+    issue 12's acceptance (3 % speed, 2 deg heading, 5 % power)."""
+    get = lambda key: np.array([abs(e[key]) for e in errors])
+    sp, hd, pw = get("speed_error_percent"), get("heading_error_deg"), get("power_error_percent")
+    return {"max_abs_speed_error_percent": float(sp.max()),
+            "max_heading_error_deg": float(hd.max()),
+            "max_abs_power_error_percent": float(pw.max()),
+            "mean_abs_speed_error_percent": float(sp.mean()),
+            "mean_heading_error_deg": float(hd.mean()),
+            "mean_abs_power_error_percent": float(pw.mean()),
+            "within_acceptance": int(np.sum((sp <= 3) & (hd <= 2) & (pw <= 5)))}
+
+
+def leave_one_out_values(fits: list[GaitFit], schedule: Schedule,
+                         first: list[GaitFit] | None = None) -> list[dict]:
+    """Stage 2 left one out: for each training gait, ``{quantity: value}`` of the
+    schedule's polynomials (the same terms) fitted to the other gaits of its pattern
+    (exact, from the hat matrix). The turn drag is fitted to ``first``'s values (the
+    first pass of stage 1, where kappa is free), the rest to ``fits``'.
+
+    Args:
+        fits: the per-gait values the schedule was regressed on.
+        schedule: the fitted schedule (its terms are kept).
+        first: the first pass of stage 1 (for kappa), or None (``fits``).
+    """
+    first = fits if first is None else first
+    out = [{} for _ in fits]
+    for pat in PATTERNS:
+        idx = [i for i, f in enumerate(fits) if f.spec.point.pattern == pat]
+        U = np.array([normalise(fits[i].spec.point) for i in idx])
+        for q, poly in schedule.quantities[pat].items():
+            X = LogPolynomial.basis(poly.terms, U)
+            y = np.log([(first if q == "turn_drag" else fits)[i].values[q] for i in idx])
+            coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+            h = np.diag(X @ np.linalg.pinv(X))
+            pred = y - (y - X @ coef) / np.maximum(1 - h, 1e-12)
+            for j, i in enumerate(idx):
+                out[i][q] = float(np.exp(pred[j]))
+    return out
+
+
+def training_leave_one_out(fits: list[GaitFit], schedule: Schedule, refs: list[Reference], *,
+                           first: list[GaitFit] | None = None, model=None) -> dict:
+    """Each training run against the control-oriented model under the values that
+    stage 2 gives it without its own (:func:`leave_one_out_values`): ``{"rows":
+    [...], "summary": {...}}`` as :func:`validate`'s, a cross-validation of the
+    whole fit that does not touch the held-out gaits. (The others' values are those
+    of the full fit: their second pass held kappa at a schedule that saw the gait.)
+
+    Args:
+        fits: the per-gait values of stage 1 (in the order of ``refs``).
+        schedule: the fitted schedule.
+        refs: the training reference runs.
+        first: the first pass of stage 1 (for kappa), or None.
+        model: the control-oriented model, or None.
+    """
+    model = model or make_model("control-oriented", ControlOrientedParams.paper(10))
+    rows = []
+    for ref, v in zip(refs, leave_one_out_values(fits, schedule, first)):
+        q = {pat: {name: LogPolynomial.constant(val) for name, val in v.items()}
+             for pat in PATTERNS}
+        rows.append({"name": ref.spec.name, "pattern": ref.spec.point.pattern,
+                     **evaluate(dataclasses.replace(schedule, quantities=q), ref, model=model)})
+    return {"rows": rows, "summary": _summary(rows)}
 
 
 def _stderr(msg: str) -> None:
@@ -250,8 +306,8 @@ def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec
         refs_train.append(make_ref(spec))
         say(f"training reference {i + 1}/{len(train)} {spec.name} "
             f"[{time.perf_counter() - t_start:.0f} s]")
-    schedule, cv, fits = _stage1(refs_train, base, co_model, free,
-                                 lambda m: say(f"{m} [{time.perf_counter() - t_start:.0f} s]"))
+    schedule, cv, fits, first = _stage1(refs_train, base, co_model, free, lambda m: say(
+        f"{m} [{time.perf_counter() - t_start:.0f} s]"))
     const = constant_schedule(fits, base)
     paper = Schedule.constant(base)
     refs = []
@@ -266,6 +322,11 @@ def calibrate_schedule(train: list[RunSpec] | None = None, heldout: list[RunSpec
     report["degrees"] = {pat: {q: p.degree for q, p in schedule.quantities[pat].items()}
                          for pat in PATTERNS}
     report["at_bounds"] = schedule.at_bounds()
+    report["training_leave_one_out"] = training_leave_one_out(fits, schedule, refs_train,
+                                                              first=first, model=co_model)
+    say("training gaits, stage 2 left one out: {within_acceptance}/{n} within; max heading "
+        "{max_heading_error_deg:.2f} deg".format(n=len(fits),
+                                                 **report["training_leave_one_out"]["summary"]))
     report["wall_time_s"] = time.perf_counter() - t_start
     meta = _metadata(reference, train, heldout, report, schedule)
     return dataclasses.replace(schedule, metadata=meta), report
@@ -275,21 +336,23 @@ def _stage1(refs, base, model, free, say):
     """Stage 1 on every training run, then stage 2; with the turn drag among ``free``,
     kappa is scheduled first and the other values are fitted again with kappa held
     at its schedule (per gait it trades against the turning gain and scatters; held
-    smooth, the rest follows it). Returns ``(schedule, cv, fits)``."""
+    smooth, the rest follows it). Returns ``(schedule, cv, fits, first)``, ``first``
+    the first pass (``fits`` itself without the turn drag)."""
     fits = []
     for i, ref in enumerate(refs):
         fits.append(fit_gait(ref, base, model=model, free=free))
         say(f"train {i + 1}/{len(refs)} {_describe(fits[-1])}")
     schedule, cv = fit_schedule(fits, base)
     if "turn_drag" not in free:
-        return schedule, cv, fits
+        return schedule, cv, fits, fits
     held = {pat: {"turn_drag": (schedule.quantities[pat]["turn_drag"], cv[pat]["turn_drag"])}
             for pat in PATTERNS}
     rest = tuple(q for q in free if q != "turn_drag")
+    first = fits
     fits = [fit_gait(ref, base, model=model, free=rest,
                      turn_drag=schedule.values(ref.spec.point)["turn_drag"]) for ref in refs]
     say("stage 1 again with the turn drag held at its schedule")
-    return (*fit_schedule(fits, base, held=held), fits)
+    return (*fit_schedule(fits, base, held=held), fits, first)
 
 
 def _describe(gf: GaitFit) -> str:
@@ -308,7 +371,8 @@ def _metadata(reference, train, heldout, report, schedule) -> dict:
             "reference": reference,
             "design": {"train": [s.to_dict() for s in train],
                        "heldout": [s.to_dict() for s in heldout]},
-            "validation": {"summary": report["summary"], "heldout": report["heldout"]},
+            "validation": {"summary": report["summary"], "heldout": report["heldout"],
+                           "training_leave_one_out": report["training_leave_one_out"]["summary"]},
             "degrees": report["degrees"],
             "cross_validation_loo_rms_log": schedule.metadata["cross_validation_loo_rms_log"],
             "versions": _versions()}

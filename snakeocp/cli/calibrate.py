@@ -423,7 +423,8 @@ def run_schedule(args) -> int:
     schedule, report = calibrate_schedule(train, heldout, n_links=args.links, progress=info)
     out = {"summary": report["summary"], "heldout": report["heldout"],
            "degrees": report["degrees"], "at_bounds": report["at_bounds"],
-           "stage1": report["stage1"], "wall_time_s": report["wall_time_s"]}
+           "stage1": report["stage1"], "wall_time_s": report["wall_time_s"],
+           "training_leave_one_out": report["training_leave_one_out"]}
     if args.out:
         with atomic_write(args.out) as tmp:
             schedule.save(tmp)
