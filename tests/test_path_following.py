@@ -324,8 +324,15 @@ def test_follow_path_command_json_and_bad_input(tmp_path, capsys):
         assert key in res
     assert res["convergence_time"] is not None and res["convergence_time"] < 90
     header = csv.read_text().splitlines()[0].split(",")
-    for col in ("cross_track_error", "heading_reference", "joint_offset", "y_int"):
+    for col in ("cross_track_error", "heading_reference", "joint_offset", "y_int",
+                "heading_notch", "heading_notch_rate"):
         assert col in header
+    assert res["notch_quality"] == 1.0
+    assert main(["follow-path", "--model", "control-oriented", "--t-final", "1",
+                 "--speed", "0.387", "--notch-quality", "0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["notch_quality"] is None
+    assert main(["follow-path", "--model", "complex", "--notch-quality", "-1"]) == 2
+    assert "--notch-quality must be >= 0" in capsys.readouterr().err
     assert main(["follow-path", "--model", "complex", "--lookahead", "-1"]) == 2
     assert "--lookahead must be > 0 m" in capsys.readouterr().err
     bad = tmp_path / "bad.toml"
@@ -422,6 +429,25 @@ def test_calibrated_control_oriented_converges_within_20_percent_of_the_complex_
     tc = _converge(setups("complex", pattern), 250.0)
     tc_co = _converge(path_following_setup("control-oriented", pattern=pattern,
                                            schedule=fitted_schedule), 250.0)
+    assert tc is not None and tc_co is not None
+    assert abs(tc_co - tc) <= 0.2 * tc
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pattern", ["eel", "lateral"])
+@pytest.mark.parametrize("lengths", [2.75, 3.25])
+def test_calibrated_ratio_holds_around_the_default_lookahead(fitted_schedule, pattern,
+                                                             lengths):
+    """The 20 % line is not one lucky point: a quarter robot length either side of
+    the default look-ahead (the heading loop (L6) redesigned for it) the calibrated
+    model's convergence time stays within 20 % of the complex model's (measured on
+    the schedule of d32534b: 1.10 to 1.12; docs/path-following.md, section 10)."""
+    from snakeocp.guidance.experiments import path_following_setup
+
+    delta = lengths * 1.4
+    tc = _converge(path_following_setup("complex", pattern=pattern, lookahead=delta), 250.0)
+    tc_co = _converge(path_following_setup("control-oriented", pattern=pattern,
+                                           lookahead=delta, schedule=fitted_schedule), 250.0)
     assert tc is not None and tc_co is not None
     assert abs(tc_co - tc) <= 0.2 * tc
 

@@ -171,7 +171,9 @@ def run(args) -> int:
     out.update(model=setup.model.name, guidance=law.name, lookahead=law.lookahead,
                integral_gain=law.integral_gain, design_speed=setup.speed,
                k_theta=heading.k_theta, k_omega=heading.k_omega,
-               offset_limit=heading.offset_limit, current=args.current, path=path.to_dict())
+               offset_limit=heading.offset_limit,
+               notch_quality=law.notch_quality if law.notch_frequency > 0 else None,
+               current=args.current, path=path.to_dict())
     if scheduled is not None:
         out["schedule"] = scheduled
     if args.stability:
