@@ -233,10 +233,10 @@ def test_los_orbit_of_the_control_oriented_model_is_stable_and_its_monodromy_che
     assert orbit.speed_along_path > 0.3
 
 
-def test_default_design_puts_the_linearised_los_loop_poles_together():
+def test_first_design_puts_the_linearised_los_loop_poles_together():
     """(L3): e' = U theta, theta'' = -a theta' + b U phi_0 with phi_0 from (H5)
-    linearised and theta_ref = -e / Delta: the default gains give a triple pole at
-    -3 U / Delta."""
+    linearised and theta_ref = -e / Delta: the first design's gains (L4) give a
+    triple pole at -3 U / Delta."""
     from snakeocp.guidance import triple_pole
 
     a, b = turning_coefficients()

@@ -36,7 +36,7 @@ def register(sub) -> None:
                    help="'line' (the x axis, default) or a TOML file with 'waypoints = "
                         "[[x, y], ...]' and optionally 'acceptance_radius' [m]")
     p.add_argument("--lookahead", type=float,
-                   help="look-ahead distance Delta [m] (default 2.5 robot lengths, 3.5 m)")
+                   help="look-ahead distance Delta [m] (default 3 robot lengths, 4.2 m)")
     p.add_argument("--sigma", type=float,
                    help="ILOS integral gain sigma [m/s] (default a quarter of the gait's "
                         "speed: critically damped linearised loop)")

@@ -126,11 +126,11 @@ def design_line_of_sight(model: Model, gait: Gait, controller: JointPD | None = 
     Args:
         model, gait, controller, params: the closed loop the law will run on.
         guidance: ``"los"`` or ``"ilos"``.
-        lookahead: Delta [m] (default 2.5 robot lengths), > 0.
+        lookahead: Delta [m] (default 3 robot lengths), > 0.
         integral_gain: sigma [m/s] for ILOS (default U/4).
         speed: the design speed U [m/s] (default :func:`gait_speed`).
         natural_frequency, damping: the heading loop's w_n [rad/s] and zeta
-            (default the triple pole above).
+            (default :func:`heading_loop`).
         offset_limit: saturation of phi_0 [rad, revolute-equivalent].
         offset_map: the model's joint offset per radian of phi_0 (a gait schedule's
             amplitude map); None: the joint layout's equivalence.

@@ -107,7 +107,7 @@ def path_following_setup(model: str, *, pattern: str = "eel", alpha_deg: float |
         omega_deg: omega [deg/s].
         beta_deg: beta [deg].
         guidance: ``"los"`` or ``"ilos"``.
-        lookahead: Delta [m] (default 2.5 robot lengths).
+        lookahead: Delta [m] (default 3 robot lengths).
         integral_gain: sigma [m/s] (ILOS; default U/4).
         current: ``(V_x, V_y)`` [m/s] or None for still water.
         params: coefficients (default the paper's), a params dataclass.
