@@ -151,7 +151,7 @@ def test_node_power_bound_holds_and_binds_in_the_plan(predictor):
     lay = tr.layout
     nq, nx = predictor.n_q, predictor.n_x
     S = predictor.joint_selector
-    bound = s.power_peak * s.power_budget / s.power_scale
+    bound = s.power_peak * s.held_budget / s.power_scale     # the backed-off budget
     for w, breaks in ((sol.w, False), (_start_plan(tr, predictor, s), True)):
         Z, _ = tr.split(w)
         node = np.sum((Z[1:, nq:nx] @ S.T) ** 2, axis=1)
@@ -168,6 +168,9 @@ def test_power_defaults_follow_the_objective():
     assert speed.power_peak == 1.0 and speed.power_window == pytest.approx(speed.horizon)
     assert speed.power_nodes == speed.stages
     assert path.to_dict()["power_window"] is None
+    # the path run's budget is held with a back-off; the speed objective's exactly
+    assert path.power_backoff == 0.04 and speed.power_backoff == 0.0
+    assert MpcSettings(objective="speed", power_budget=0.195).held_budget == 0.195
     kept = MpcSettings(objective="speed", power_peak=2.0, power_window=10.0)
     assert (kept.power_peak, kept.power_window) == (2.0, 10.0)
     with pytest.raises(ValueError, match="power_window"):
@@ -325,9 +328,12 @@ def test_path_following_on_the_complex_plant_converges_before_200s(path_runs):
 @pytest.mark.slow
 def test_path_following_uses_no_more_power_than_ilos(path_runs):
     """Issue 16: no more mean plant power over the run than ILOS with the same gait
-    (the budget is the gait's plant power, held over the run from its start)."""
+    (the package's ILOS: 0.3255 W), and no more than its own budget, the gait's
+    plant power held over the run from its start (measured 0.3219 W against
+    0.3227 W; 0.335 W without the back-off)."""
     mpc, ilos = path_runs
     assert mpc.summary()["mean_power"] <= ilos["mean_power"]
+    assert mpc.summary()["mean_power"] <= mpc.settings.power_budget
 
 
 def _corner_run(offset):

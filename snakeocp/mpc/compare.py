@@ -67,22 +67,28 @@ def path_scenario(settings: MpcSettings | None = None, *, plant: str = "complex"
                    raise_on_failure=False, **kwargs)
 
 
-def ilos_scenario(*, plant: str = "complex", t_final: float = 300.0, current=CURRENT) -> dict:
+def ilos_scenario(*, plant: str = "complex", t_final: float = 300.0, current=CURRENT,
+                  design: str = "default") -> dict:
     """ILOS on the same start, gait and current: convergence time and mean powers,
-    for the comparison with MPC. The ILOS of issue 16's acceptance: issue 13's first
-    design (raw heading, triple-pole heading loop, 2.5 robot lengths,
-    :func:`~snakeocp.guidance.experiments.first_design`), 176.8 s and 0.367 W on the
-    complex plant; the present default (notch, separated heading loop, 3 robot
-    lengths) converges in 211.1 s with 0.3255 W, less than MPC's 0.335 W.
+    for the comparison with MPC. ``design="default"``: the package's ILOS (notch,
+    separated heading loop, 3 robot lengths), 211.1 s and 0.3255 W on the complex
+    plant; ``"first"``: issue 13's first design (raw heading, triple-pole heading
+    loop, 2.5 robot lengths, :func:`~snakeocp.guidance.experiments.first_design`),
+    176.8 s and 0.367 W, the ILOS issue 16 was first accepted against.
 
     Args:
         plant: the model name.
         t_final: run length [s].
         current: ``(V_x, V_y)`` [m/s].
+        design: ``"default"`` or ``"first"``.
     """
     from ..guidance.experiments import first_design, path_following_setup, run_setup
 
-    setup = first_design(path_following_setup(plant, guidance="ilos", current=current))
+    if design not in ("default", "first"):
+        raise ValueError(f"design must be 'default' or 'first', got {design!r}")
+    setup = path_following_setup(plant, guidance="ilos", current=current)
+    if design == "first":
+        setup = first_design(setup)
     res = run_setup(setup, t_final=t_final, raise_on_failure=False)
     tc = res.convergence_time()
     traj = res.trajectory

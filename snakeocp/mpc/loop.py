@@ -268,9 +268,9 @@ class _Loop:
         if math.isfinite(s.power_window):
             self.spent = self.spent[-max(1, int(round(s.power_window / s.dt))):]
         past = len(self.spent) * s.dt
-        left = s.power_budget * (past + s.horizon) - sum(self.spent)
+        left = s.held_budget * (past + s.horizon) - sum(self.spent)
         self.P[self.lay["energy_budget"]], self.P[self.lay["stage_power"]] = power_parameters(
-            s, self.power_scale, max(left, 0.05 * s.power_budget * s.horizon))
+            s, self.power_scale, max(left, 0.05 * s.held_budget * s.horizon))
         self.scales.append(self.power_scale)
 
     def _switch_segment(self, x) -> None:

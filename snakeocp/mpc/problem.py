@@ -24,6 +24,8 @@ __all__ = ["OBJECTIVES", "NLP_SOLVERS", "MpcLimits", "MpcWeights", "MpcSettings"
 
 #: the speed objective's default budget [W]: the paper gait's plant power (issue 16)
 SPEED_POWER_BUDGET = 0.195
+#: the path objective's default back-off of the budget (MpcSettings.power_backoff)
+PATH_POWER_BACKOFF = 0.04
 
 OBJECTIVES = ("path", "speed")
 NLP_SOLVERS = ("fatrop", "ipopt", "rti")
@@ -170,6 +172,14 @@ class MpcSettings:
             both objectives keep it. None: the speed objective takes 0.195 W (the
             paper gait's, issue 16), the path objective the power of its gait on
             the plant (what LOS/ILOS with that gait use).
+        power_backoff: the NLP holds ``(1 - power_backoff) power_budget``, so that the
+            run's mean power keeps the budget: the power map under-rates the start's
+            turning motions (1-2 W for the first 15 s against 0.32 W) and the plans
+            promise savings the next plans do not make, so without a back-off the
+            path run spent 0.335 W over 300 s against its 0.3227 W (+3.8 %),
+            0.328 W over the last 60 s; with 0.04, 0.322 W (docs/mpc.md). None:
+            0.04 for the path objective, 0 for the speed objective (which holds its
+            budget with every node bounded).
         power_scale: the power map [W s^2 / m^2]: the plant's mean power per unit
             of the predicted mean squared joint speed ``|phi'|^2`` (prediction
             units); None: fitted on the plant by :func:`snakeocp.mpc.power_map`
@@ -222,6 +232,7 @@ class MpcSettings:
     limits: MpcLimits = field(default_factory=MpcLimits)
     weights: MpcWeights = field(default_factory=MpcWeights)
     power_budget: float | None = None
+    power_backoff: float | None = None
     power_scale: float | None = None
     periodic_terminal: bool = True
     adaptive_power_map: bool = True
@@ -268,6 +279,10 @@ class MpcSettings:
             raise ValueError(f"power_window must be > 0 s, got {self.power_window!r}")
         if self.power_budget is not None:
             _positive("power_budget", self.power_budget, "W")
+        if self.power_backoff is None:
+            object.__setattr__(self, "power_backoff", 0.0 if speed else PATH_POWER_BACKOFF)
+        if not 0 <= self.power_backoff < 0.5:
+            raise ValueError(f"power_backoff must be in [0, 0.5), got {self.power_backoff!r}")
         if self.power_scale is not None:
             _positive("power_scale", self.power_scale, "W s^2/m^2")
 
@@ -281,6 +296,11 @@ class MpcSettings:
         """Horizon length [s]."""
         return self.stages / self.rate
 
+    @property
+    def held_budget(self) -> float:
+        """The power the NLP holds [W]: ``(1 - power_backoff) power_budget``."""
+        return self.power_budget * (1 - self.power_backoff)
+
     def to_dict(self) -> dict:
         return {"objective": self.objective, "stages": self.stages, "rate": self.rate,
                 "horizon": self.horizon, "substeps": self.substeps,
@@ -288,6 +308,7 @@ class MpcSettings:
                 "hessian": self.hessian, "tol": self.tol,
                 "max_iter": self.max_iter, "limits": self.limits.to_dict(),
                 "weights": self.weights.to_dict(), "power_budget": self.power_budget,
+                "power_backoff": self.power_backoff,
                 "power_scale": self.power_scale,
                 "periodic_terminal": self.periodic_terminal,
                 "adaptive_power_map": self.adaptive_power_map,

@@ -70,14 +70,14 @@ def power_parameters(settings: MpcSettings, power_scale: float,
     """``(energy_budget, stage_power)`` of the parameter vector.
 
     Args:
-        settings: the controller (``power_budget``, ``power_peak``, horizon).
+        settings: the controller (``held_budget``, ``power_peak``, horizon).
         power_scale: the power map ``c`` [W s^2/m^2] in force.
         energy: the plant energy [J] the horizon may spend (None: budget * horizon).
     """
     if energy is None:
-        energy = settings.power_budget * settings.horizon
+        energy = settings.held_budget * settings.horizon
     return (energy / power_scale,
-            settings.power_peak * settings.power_budget / power_scale)
+            settings.power_peak * settings.held_budget / power_scale)
 
 
 def bounded_nodes(settings: MpcSettings) -> int:
