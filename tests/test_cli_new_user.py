@@ -167,8 +167,12 @@ def test_stability_says_why_its_integrator_failed(capsys):
     message was CasADi's file and line; now the reason in words."""
     rc = main(["stability", "--model", "complex", "--pattern", "eel", "--omega-deg",
                "0.001", "--json"])
-    out = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
     assert rc == 1
+    # a failed run (exit 1), in the words main uses for one, not a refused input's
+    assert captured.err.strip().splitlines()[-1].startswith(
+        "snakeocp stability: the run failed: the integrator failed during shooting")
     assert ".cpp" not in out["status"] and "Consult" not in out["status"], out["status"]
     assert out["status"].startswith("failed: the integrator failed during shooting: the ")
 

@@ -119,7 +119,7 @@ def run(args) -> int:
             integrator_tol=args.integrator_tol, warmup_periods=args.warmup_periods,
             verbose=lambda k, r: info(f"  Newton {k}: ||P(r) - r||_inf = {r:.3e}"))
     except ShootingError as err:
-        info(f"snakeocp stability: error: {err}")
+        info(f"snakeocp stability: the run failed: {err}")     # exit 1, not bad input
         if args.json:
             out.update(status=f"failed: {err}", newton_residual_history=err.history,
                        last_residual=err.last_residual)
