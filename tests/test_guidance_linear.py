@@ -10,6 +10,7 @@ control: without the sideslip they do not agree.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -170,3 +171,39 @@ def test_turn_drag_is_refused_without_an_amplitude_or_when_negative():
     with pytest.raises(ValueError, match="turn_drag"):
         LineOfSight(3.5, h, turn_drag=-1.0, amplitude=0.1)
     assert LineOfSight(3.5, h).param_names == LineOfSight(3.5, h, amplitude=0.1).param_names
+
+
+def test_default_design_slow_pole_is_the_floquet_one_and_barely_feels_the_sideslip():
+    """The default design (notch (F2), heading loop (L6), 3 robot lengths) on the eel-like
+    gait: the linear loop with the notch, the joint PD and the measured sideslip gives
+    the slowest Floquet rate of the converged orbit to 0.002 1/s (measured -0.1197
+    against -0.1191 1/s), and the sideslip moves that pole by under 10 % (to -0.1257
+    without it): the approach is the LOS kinematics', which is what makes the
+    calibrated model's convergence time follow the complex model's
+    (docs/path-following.md, section 10)."""
+    from snakeocp.guidance.experiments import path_following_setup, run_setup
+
+    s = path_following_setup("control-oriented", pattern="eel")
+    assert s.law.notch_frequency == s.gait.frequency
+    T = s.gait.period
+    res = run_setup(s, t_final=40 * T, dt=T / 60)
+    y = np.concatenate([res.trajectory.x[-1], res.outer_states[-1]])
+    orbit = find_path_orbit(s.model, s.gait, s.law, params=s.params, controller=s.controller,
+                            initial=y)
+    mu = max((f for f in orbit.floquet if not f["trivial"]), key=lambda f: f["modulus"])
+    assert abs(mu["imag"]) < 1e-9                       # the slow mode is real
+    rate = math.log(mu["real"]) / T
+    U = orbit.advance_per_period / T
+    slip = turning_response(s.model, s.gait, s.controller, s.params).sideslip_per_offset
+
+    def slowest(c):
+        z = linear_los_poles(A, B, U, s.law, sideslip=c, controller=s.controller)[0]
+        assert abs(z.imag) < 1e-12
+        return z.real
+
+    assert abs(slowest(slip) - rate) < 0.002, (slowest(slip), rate)
+    assert abs(slowest(slip) - slowest(0.0)) < 0.1 * abs(slowest(0.0))
+    # without the notch in the linear loop the slow pole is off (-0.1335: its lag counts)
+    plain = linear_los_poles(A, B, U, dataclasses.replace(s.law, notch_frequency=0.0),
+                             sideslip=slip, controller=s.controller)[0]
+    assert abs(plain.real - rate) > 0.002

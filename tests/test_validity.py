@@ -178,12 +178,15 @@ def test_sweep_warns_once_with_the_worst_point(tmp_path, capsys):
 
 def test_follow_path_on_the_control_oriented_model_warns(capsys):
     """The RAM 2016 eel gait (40 deg, mapped by the paper's pairing to 0.124 m) bends
-    the control-oriented model's links far beyond 20 deg."""
+    the control-oriented model's links far beyond 20 deg; with the heading loop's
+    offset of the first seconds (the default design of docs/path-following.md) a
+    joint also passes 0.14 m (0.1415 m)."""
     from snakeocp.cli import main
 
     got, _ = _json(main, ["follow-path", "--model", CO, "--t-final", "5", "--json"], capsys)
-    assert [w["quantity"] for w in got["warnings"]] == ["link_angle"]
+    assert [w["quantity"] for w in got["warnings"]] == ["link_angle", "joint_coordinate"]
     assert got["warnings"][0]["value"] > 30.0
+    assert got["warnings"][1]["value"] > 0.14
 
 
 def test_optimised_gait_at_the_amplitude_bound_warns(capsys):

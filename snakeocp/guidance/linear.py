@@ -18,7 +18,9 @@ by the joints, revolute-equivalent rad), linearised about the path::
 With ``c = 0`` and ``k_p -> inf`` the characteristic polynomial is (L3). The
 sideslip couples the offset straight into the cross-track rate: ``c > 0`` (the
 CM moves into the turn) damps the LOS loop, ``c < 0`` (it moves out of the
-turn) makes it oscillate more.
+turn) makes it oscillate more. A law with the heading notch (F2) adds its
+states ``[z, z']``, ``z'' = (w_c/Q)(theta' - z') - w_c^2 z``, and (H5) sees
+``theta - z`` and ``theta' - z'``.
 """
 
 from __future__ import annotations
@@ -115,38 +117,48 @@ def turning_response(model: Model, gait: Gait, controller: JointPD | None = None
 def linear_los_matrix(a: float, b: float, speed: float, law, *, sideslip: float = 0.0,
                       controller: JointPD | None = None) -> np.ndarray:
     """The matrix of the linearised LOS loop (L5), (H1), (41), (H5), (G1) on the
-    state ``[e, theta - gamma, theta_dot, phi_0, phi_0_dot]``; the last two rows
-    and columns are left out for an ideal joint loop (``controller=False``).
+    state ``[e, theta - gamma, theta_dot, phi_0, phi_0_dot]``; the joint PD's two
+    rows and columns are left out for an ideal joint loop (``controller=False``),
+    and the notch's ``[z, z']`` (F2) follow when the law has one.
 
     Args:
         a: (H1)'s ``lambda_1 / (1 + lambda_3)`` [1/s].
         b: (H1)'s turning gain per m/s of speed [1/(m s)] (``turning_coefficients``).
         speed: U, the speed along the path [m/s], > 0.
-        law: the LOS law (:class:`~snakeocp.guidance.LineOfSight`: ``lookahead`` and
-            the heading gains; its integral state is not modelled here).
+        law: the LOS law (:class:`~snakeocp.guidance.LineOfSight`: ``lookahead``, the
+            heading gains and its notch; its integral state is not modelled here).
         sideslip: c, the sideslip per unit of offset [rad/rad] (:func:`turning_response`).
         controller: the joint PD of kind ``"acceleration"`` (default k_p = 200,
             k_d = 50); False: the joints realise the commanded offset at once.
     """
     if not (math.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be > 0 m/s, got {speed!r}")
-    h, U = law.heading, float(speed)
-    row_c = np.array([-h.k_theta / law.lookahead, -h.k_theta, -h.k_omega])   # phi_c
-    top = np.array([[0.0, U, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -a]])
-    if controller is False:
-        M = top.copy()
-        M[0] += U * sideslip * row_c
-        M[2] += b * U * row_c
-        return M
-    pd = controller or JointPD()
-    if pd.kind != "acceleration":
+    pd = None if controller is False else (controller or JointPD())
+    if pd is not None and pd.kind != "acceleration":
         raise ValueError("the linearised loop models the joint PD of kind 'acceleration' "
                          f"(eq. (41) realised exactly), got {pd.kind!r}")
-    M = np.zeros((5, 5))
-    M[:3, :3] = top
-    M[0, 3], M[2, 3], M[3, 4] = U * sideslip, b * U, 1.0
-    M[4, :3] = pd.kp * row_c
-    M[4, 3:] = -pd.kp, -pd.kd
+    h, U = law.heading, float(speed)
+    wc = float(getattr(law, "notch_frequency", 0.0))
+    n_pd, n_f = (0 if pd is None else 2), (2 if wc > 0 else 0)
+    n = 3 + n_pd + n_f
+    i_f = 3 + n_pd                                            # the notch's z, z'
+    row_c = np.zeros(n)                                       # phi_c
+    row_c[:3] = -h.k_theta / law.lookahead, -h.k_theta, -h.k_omega
+    if n_f:
+        row_c[i_f:] = h.k_theta, h.k_omega
+    M = np.zeros((n, n))
+    M[0, 1], M[1, 2], M[2, 2] = U, 1.0, -a
+    if pd is None:                                            # phi = phi_c
+        M[0] += U * sideslip * row_c
+        M[2] += b * U * row_c
+    else:
+        M[0, 3], M[2, 3], M[3, 4] = U * sideslip, b * U, 1.0
+        M[4] = pd.kp * row_c
+        M[4, 3:5] += -pd.kp, -pd.kd
+    if n_f:
+        q = float(law.notch_quality)
+        M[i_f, i_f + 1] = 1.0
+        M[i_f + 1, 2], M[i_f + 1, i_f], M[i_f + 1, i_f + 1] = wc / q, -wc**2, -wc / q
     return M
 
 
