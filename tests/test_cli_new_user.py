@@ -190,3 +190,20 @@ def test_refusals_name_the_option(argv, named, capsys):
     assert main(argv) == 2
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert named in line, line
+
+
+# ------------------------------------------------ cache clear in a folder in use
+def test_cache_clear_removes_only_cache_entries(tmp_path, monkeypatch, capsys):
+    """With SNAKEOCP_CACHE_DIR set to a folder that holds other files, 'cache clear'
+    deleted every .so and .json there (a user's results, libraries); now only the
+    cache's own entries, NAME-<32 hex digits>.<suffix>."""
+    monkeypatch.setenv("SNAKEOCP_CACHE_DIR", str(tmp_path))
+    mine = [tmp_path / n for n in ("results.json", "mylib.so", "notes.txt", "run-1.json")]
+    for p in mine:
+        p.write_text("mine\n")
+    entry = [tmp_path / f"step-{'0123456789abcdef' * 2}{s}" for s in (".so", ".json", ".lock")]
+    for p in entry:
+        p.write_text("cache\n")
+    assert main(["cache", "clear", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["removed_files"] == 3
+    assert sorted(tmp_path.iterdir()) == sorted(mine)

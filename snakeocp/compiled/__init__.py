@@ -100,8 +100,20 @@ def cache_info(folder: str | os.PathLike | None = None) -> dict:
             "compiler": compiler(), "enabled": enabled(), "functions": rows}
 
 
+#: the suffixes of the files of a cache entry
+_ENTRY_SUFFIXES = (".so", ".json", ".lock", ".graph", ".casadi", ".seen", ".c", ".serial")
+
+
+def _is_entry(path: Path) -> bool:
+    """Whether ``path`` is a file of a cache entry: ``NAME-<32 hex digits>.<suffix>``
+    (so that a cache folder set to a folder in use keeps the user's own files)."""
+    stem = path.stem
+    return (path.suffix in _ENTRY_SUFFIXES and len(stem) > 33 and stem[-33] == "-"
+            and all(c in "0123456789abcdef" for c in stem[-32:]) and path.is_file())
+
+
 def clear_cache(folder: str | os.PathLike | None = None) -> int:
-    """Delete every cache entry; returns the number of files removed.
+    """Delete every cache entry (and nothing else); returns the number of files removed.
 
     Args:
         folder: cache folder (default :func:`cache_dir`).
@@ -110,9 +122,7 @@ def clear_cache(folder: str | os.PathLike | None = None) -> int:
     n = 0
     if folder.is_dir():
         for path in folder.iterdir():
-            if (path.suffix in (".so", ".json", ".lock", ".graph", ".casadi", ".seen", ".c",
-                                ".serial")
-                    and path.is_file()):
+            if _is_entry(path):
                 path.unlink()
                 n += 1
     return n
