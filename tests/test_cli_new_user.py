@@ -207,3 +207,20 @@ def test_cache_clear_removes_only_cache_entries(tmp_path, monkeypatch, capsys):
     assert main(["cache", "clear", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["removed_files"] == 3
     assert sorted(tmp_path.iterdir()) == sorted(mine)
+
+
+# ------------------------------------------------- a schedule file's envelope
+def test_a_schedule_file_with_a_reversed_envelope_is_refused(tmp_path, capsys):
+    """An envelope [30, 8] deg (hand-edited) was taken: nothing was then ever
+    outside it. Now the file is refused, naming the table and the key."""
+    from snakeocp.calibration.schedule import Schedule
+
+    text = Schedule.constant().save(tmp_path / "s.toml").read_text()
+    lines = text.splitlines()
+    i = next(k for k, line in enumerate(lines) if line.startswith("alpha_deg = [8.0, 30.0]"))
+    lines[i] = "alpha_deg = [30.0, 8.0]"
+    (tmp_path / "bad.toml").write_text("\n".join(lines) + "\n")
+    assert main(["simulate", "--model", "control-oriented", "--params",
+                 str(tmp_path / "bad.toml"), "--alpha-deg", "20", "--t-final", "1"]) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "[envelope.lateral] alpha_deg" in line and "[30.0, 8.0]" in line, line

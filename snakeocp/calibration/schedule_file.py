@@ -82,6 +82,10 @@ def schedule_from_dict(d: dict, source: str, *, quantities, fixed_keys, gait_par
               f"{source}: [envelope.{pat}]")
         envelope[pat] = {p: tuple(float(x) for x in env_in[pat][f"{p}_deg"])
                          for p in gait_parameters}
+        for p, span in envelope[pat].items():
+            if not (len(span) == 2 and math.isfinite(span[0]) and span[0] < span[1] < math.inf):
+                raise ValueError(f"{source}: [envelope.{pat}] {p}_deg must be [low, high] with "
+                                 f"low < high, finite, got {list(span)}")
     q = {}
     _keys(d["schedule"], set(PATTERNS), set(), f"{source}: [schedule]")
     for pat in PATTERNS:
