@@ -162,8 +162,8 @@ def first_design(setup: PathFollowingSetup) -> PathFollowingSetup:
     """The setup with the law of the first design (docs/path-following.md, sections 5
     and 9): the raw heading, the triple-pole heading loop (L4) and ``Delta`` = 2.5
     robot lengths, the rest (integral gain rule, offset map, turn drag) as the
-    setup's. The linear loop (L5) models this law; issue 16's MPC was compared with
-    its ILOS.
+    setup's. The linear loop (L5) models this law; issue 16's MPC was first accepted
+    against its ILOS (``mpc.ilos_scenario(design="first")``).
 
     Args:
         setup: the scenario.
