@@ -26,15 +26,14 @@ from typing import Callable
 
 import numpy as np
 
-from .batch import batch_function
 from .compiled import NativeIntegrator, NativeSolverUnavailable, compiler, enabled
-from .closedloop import (SOLVERS, closed_loop_functions, gait_parameter_matrix,
-                         integrator_inputs, segment_integrator)
+from .closedloop import (SOLVERS, closed_loop_functions, integrator_inputs,
+                         segment_integrator)
 from .gaits import Gait, JointPD, gait_parameter_vector
-from .models._store import graph_identity
 from .models.base import Model
 from .status import (RAISE_ON_FAILURE, SolveFailure, SolveInterrupted, Status, check_result,
                      watch_interrupts)
+from .sampling import SampleValues
 from .trajectory import Trajectory
 from .units import trajectory_units
 
@@ -218,10 +217,12 @@ def simulate(model: Model, gait: Gait, controller: JointPD | None = None, *,
     if not np.all(np.isfinite(x)):
         raise ValueError("x0 must be finite")
 
-    run = _Run(model, controller, solver, (rtol, atol), max_steps, p)
+    run = _Run(model, controller, solver, (rtol, atol), max_steps, p,
+               SampleValues(model, gait, controller, p))
     t_out, x_out, stats, status, message = run.integrate(gait, t_all, x, progress)
     traj = _make_trajectory(model, gait, controller, t_out, x_out, p, stats, status,
-                            message, dict(solver=run.solver, rtol=run.rtol, atol=run.atol))
+                            message, dict(solver=run.solver, rtol=run.rtol, atol=run.atol),
+                            run.samples.values(t_out, x_out))
     if status is Status.INTERRUPTED:
         raise SimulationInterrupted(message, traj)
     return check_result(traj, raise_on_failure, SimulationError)
@@ -271,8 +272,10 @@ class _Run:
     far are kept without integrating anything again.
     """
 
-    def __init__(self, model, controller, solver, tolerances, max_steps, p):
+    def __init__(self, model, controller, solver, tolerances, max_steps, p,
+                 samples: SampleValues):
         self.model, self.controller, self.max_steps, self.p = model, controller, max_steps, p
+        self.samples, self.last = samples, False
         self.auto, self.tolerances = solver == "auto", tolerances
         self.use(resolve_solver(solver))
 
@@ -301,12 +304,15 @@ class _Run:
         """Returns ``(t, x, stats, status, message)``; ``message`` is empty on success."""
         t0, tf = t_all[0], t_all[-1]
         times, states = [np.array([t0])], [x.copy()[None, :]]    # one block per segment
+        self.samples.add(times[0], states[0])
         stats: dict = {"segments": 0, "wall_time": 0.0}
         status, message = Status.SUCCESS, ""
         wall0 = time.perf_counter()
+        segments = list(gait.offset.segments(t0, tf))
         with watch_interrupts() as interrupt:
             try:
-                for ta, tb, phi0 in gait.offset.segments(t0, tf):
+                for i, (ta, tb, phi0) in enumerate(segments):
+                    self.last = i == len(segments) - 1
                     status, message, x = self.segment(gait, t_all, x, ta, tb, phi0, times,
                                                       states, stats, interrupt)
                     if not status.ok:
@@ -340,6 +346,9 @@ class _Run:
         reached = len(xs)
         times.append(pts[:reached][keep[:reached]])
         states.append(xs[keep[:reached]])
+        # evaluated meanwhile where the next segment integrates without Python's lock
+        self.samples.add(times[-1], states[-1], background=(
+            isinstance(F, NativeIntegrator) and not self.last and error is None))
         x_end = xs[-1] if reached else x
         for k, val in run_stats.items():
             if isinstance(val, (int, float)) and not isinstance(val, bool) and k.startswith("n"):
@@ -411,17 +420,8 @@ def _evaluate_casadi_into(F, args: dict, n_x: int, n_out: int):
 
 
 def _make_trajectory(model, gait, controller, t, x, p, stats, status, message,
-                     extra) -> Trajectory:
-    k = t.size
-    # the closed loop is built only when the actuator's library is not found by the
-    # stored graph's identity (or compiled code cannot run)
-    known = graph_identity(model, f"closed_loop {controller.kind} u")
-    u_fn = (lambda: closed_loop_functions(model, controller.kind)["u"])
-    u_batch = model.cached(("u_batch", controller.kind), lambda: batch_function(
-        u_fn if known is not None else u_fn(), known_as=known, name="actuator"))
-    G = gait_parameter_matrix(gait, controller, model.n_links, t)
-    u = u_batch(t[None, :], x.T, G, p, k=k)[0].T
-    out = model.evaluate_outputs(x, u, p)
+                     extra, values) -> Trajectory:
+    u, out = values                             # sampling.values_at(...) at t, x
     settings = {"model": model.name, "options": model.options, "gait": gait.to_dict(),
                 "controller": {"kp": controller.kp, "kd": controller.kd,
                                "kind": controller.kind},

@@ -385,7 +385,7 @@ LAYERS = {
     "models": ("__init__", "models", "coefficients", "control_systems"),
     "gaits and controllers": ("gaits",),
     "closed loop": ("closedloop",),
-    "simulation": ("simulate", "scenarios", "reports"),
+    "simulation": ("simulate", "sampling", "scenarios", "reports"),
     "methods": ("analysis", "ocp", "calibration", "sweeps", "nlp", "reproduce", "guidance", "mpc",
                 "plotting", "animation"),
     "command line": ("cli", "__main__"),
