@@ -224,3 +224,21 @@ def test_a_schedule_file_with_a_reversed_envelope_is_refused(tmp_path, capsys):
                  str(tmp_path / "bad.toml"), "--alpha-deg", "20", "--t-final", "1"]) == 2
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert "[envelope.lateral] alpha_deg" in line and "[30.0, 8.0]" in line, line
+
+
+# ------------------------------------------- calibrate: the schedule's designs
+@pytest.mark.parametrize("option", [["--train-seed", "-1"], ["--heldout-seed", "-3"],
+                                    ["--heldout-interior", "-3"],
+                                    ["--heldout-interior", "1000000"],
+                                    ["--train-sobol", "1048576"]])
+def test_calibrate_design_options_are_bounded(option, capsys):
+    """Negative seeds and sizes were refused in numpy's words ('expected non-negative
+    integer', 'negative dimensions are not allowed'), naming no option; a design of
+    2 million held-out gaits was started (each a 120 s complex-model run) and 2^20
+    Sobol gaits per pattern hung silently. Now refused at once, naming the option
+    and its range."""
+    assert main(["calibrate", *option, "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    line = captured.err.strip().splitlines()[-1]
+    assert f"{option[0]} must be an integer in [" in line and option[1] in line, line

@@ -34,6 +34,8 @@ CONSTANT_DEFAULTS = {"gait_set": "default", "samples_per_period": 16, "data": No
                      "start_factor": 1.0, "filter": "heading", "substeps": 2,
                      "max_iter": 200, "hessian": "exact", "bound_factor": 30.0,
                      "no_identifiability": False, "verbose": False}
+#: the most gaits per pattern of a schedule's design (1024: hours of runs and fits)
+MAX_DESIGN = 1024
 #: the constant-fit options that choose its data, and so the constant fit itself
 SELECTS_CONSTANT = ("gait_set", "data")
 #: the gait schedule's options and their defaults (None on the parser)
@@ -320,10 +322,9 @@ def _interrupted(args, result) -> int:
 
 def _check_data(args, data) -> None:
     """Data read from ``--data`` set N, the sampling and the gait set: ``--links``,
-    ``--samples-per-period`` or ``--gait-set`` given otherwise are refused (they
-    would be ignored), and left out they take the data's values, recorded so that
-    the settings file describes the run that was made (data of no named gait set,
-    made in Python, leave ``--gait-set`` as it is: it only names what to generate).
+    ``--samples-per-period`` or ``--gait-set`` given otherwise are refused, not
+    ignored; left out, they take the data's values, recorded for the settings
+    file (data of no named gait set leave ``--gait-set`` as it is).
 
     Args:
         args: the parsed arguments (updated in place).
@@ -414,10 +415,16 @@ def run_schedule(args) -> int:
         raise ValueError(f"--out must end in .toml or .json, got {args.out}")
     if args.links != 10:
         warn(f"N = {args.links} lies outside the calibration envelope (N = 10)")
-    n = args.train_sobol
-    if n < 1 or n & (n - 1):
-        raise ValueError(f"--train-sobol must be a power of 2, got {n}")
-    train = training_design(n, seed=args.train_seed)
+    # each gait is a 120 s complex-model run and a per-gait fit (seconds to a minute)
+    for dest, low, high in (("train_sobol", 1, MAX_DESIGN), ("heldout_interior", 0, MAX_DESIGN),
+                            ("train_seed", 0, None), ("heldout_seed", 0, None)):
+        v = getattr(args, dest)
+        if v < low or (high is not None and v > high):
+            raise ValueError(f"--{dest.replace('_', '-')} must be an integer in [{low}, "
+                             f"{high if high is not None else 'inf'}], got {v}")
+    if args.train_sobol & (args.train_sobol - 1):
+        raise ValueError(f"--train-sobol must be a power of 2, got {args.train_sobol}")
+    train = training_design(args.train_sobol, seed=args.train_seed)
     heldout = heldout_design(args.heldout_seed, n_interior=args.heldout_interior)
     info(f"gait schedule: {len(train)} training gaits, {len(heldout)} held-out gaits")
     schedule, report = calibrate_schedule(train, heldout, n_links=args.links, progress=info)
