@@ -242,3 +242,19 @@ def test_calibrate_design_options_are_bounded(option, capsys):
     assert captured.out == ""
     line = captured.err.strip().splitlines()[-1]
     assert f"{option[0]} must be an integer in [" in line and option[1] in line, line
+
+
+# ------------------------------------------------- sweep: a point's run length
+def test_sweep_refuses_a_point_too_long_to_hold(tmp_path, capsys):
+    """--periods 1e7 (4e8 samples per point, held in memory) started and ran until
+    the memory ran out; now refused before the sweep, naming both options."""
+    from snakeocp.sweeps import SweepSpec
+
+    with pytest.raises(ValueError, match="samples per point"):
+        SweepSpec(model="control-oriented", grid={"alpha": [0.03]}, periods=1e7)
+    out = tmp_path / "s.jsonl"
+    assert main(["sweep", "--model", "control-oriented", "--grid", "alpha=0.03",
+                 "--periods", "1e7", "--workers", "1", "--out", str(out)]) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "periods * samples_per_period" in line, line
+    assert not out.exists()

@@ -32,6 +32,10 @@ from .parameters import (GAIT_PARAMETERS, MODELS, base_values, canonical_name, c
 
 __all__ = ["SweepSpec", "GAIT_PARAMETERS", "MODELS", "SCHEDULED", "sweepable_names"]
 
+#: the most samples one point simulates (all held in memory at once: at N = 100 a
+#: million samples are about 8 GB)
+MAX_SAMPLES = 1_000_000
+
 
 #: the control-oriented coefficients a gait schedule sets
 SCHEDULED = ("c_t", "c_n", "mu_n", "lambda_1", "lambda_2", "lambda_3")
@@ -275,6 +279,11 @@ class SweepSpec:
         if float(self.periods * self.samples_per_period) != int(
                 round(self.periods * self.samples_per_period)):
             raise ValueError("periods * samples_per_period must be a whole number of samples")
+        if self.periods * self.samples_per_period > MAX_SAMPLES:   # each point's are in memory
+            raise ValueError(f"periods * samples_per_period is {self.periods:g} * "
+                             f"{self.samples_per_period} = "
+                             f"{self.periods * self.samples_per_period:.3g} samples per point, "
+                             f"more than {MAX_SAMPLES:,}: fewer periods or samples per period")
         return {k: bool(v) for k, v in self.options.items()}
 
     # ---------------------------------------------------------------- points
