@@ -281,7 +281,7 @@ def test_cli_json(tmp_path, models):
     bad = subprocess.run([sys.executable, "-m", "snakeocp", "optimise-gait", "--model",
                           "complex", "--pattern", "lateral", "--objective", "power"],
                          capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and "needs speed" in bad.stderr and not bad.stdout
+    assert bad.returncode == 2 and "needs --speed" in bad.stderr and not bad.stdout
 
 
 def test_cli_reports_a_failed_solve_in_its_json(tmp_path):
