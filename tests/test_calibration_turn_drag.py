@@ -2,6 +2,7 @@
 down in a turn only through it) and the segment-wise runs that apply it."""
 
 import math
+import types
 
 import numpy as np
 import pytest
@@ -9,8 +10,8 @@ import pytest
 import snakeocp.calibration.scheduled_run as scheduled_run
 from snakeocp.calibration.schedule import GaitPoint, LogPolynomial, Schedule
 from snakeocp.calibration.schedule_casadi import schedule_function
-from snakeocp.calibration.scheduled_run import (simulate_scheduled, turn_drag_expression,
-                                                turn_drag_params)
+from snakeocp.calibration.scheduled_run import (simulate_scheduled, turn_drag_coefficients,
+                                                turn_drag_expression, turn_drag_params)
 from snakeocp.gaits import Gait, JointPD, OffsetSchedule
 from snakeocp.models import make_model
 from snakeocp.params import ControlOrientedParams
@@ -44,6 +45,26 @@ def test_params_keep_cn_minus_ct_and_are_even_in_the_offset():
     assert turn_drag_params(P, 4.0, -0.25) == q
     assert turn_drag_params(P, 4.0, 0.0) is P and turn_drag_params(P, 0.0, 0.3) is P
     assert turn_drag_expression(P.c_t, 4.0, -0.5, 2.0) == pytest.approx(q.c_t, rel=1e-15)
+
+
+def test_coefficient_column_is_the_params_under_the_offset():
+    """The CasADi column that the path-following law and the MPC predictor use is the
+    coefficient vector of :func:`turn_drag_params` at the same ratio, for numbers and
+    for a symbolic offset; a model without c_t is refused."""
+    import casadi as ca
+
+    model = _model()
+    p = model.params_vector(P)
+    want = model.params_vector(turn_drag_params(P, 4.0, -0.25))
+    got = np.array(turn_drag_coefficients(model, p, 4.0, -0.0125, 0.05)).ravel()
+    assert np.allclose(got, want, rtol=1e-15, atol=0) and not np.array_equal(got, p)
+    phi = ca.SX.sym("phi")
+    f = ca.Function("f", [phi], [turn_drag_coefficients(model, ca.DM(p), 4.0, phi, 0.05)])
+    assert np.allclose(np.array(f(-0.0125)).ravel(), want, rtol=1e-15, atol=0)
+    assert np.array_equal(np.array(f(0.0)).ravel(), p)
+    other = types.SimpleNamespace(name="other", param_names=("mass", "c_f"))
+    with pytest.raises(ValueError, match="c_t and c_n"):
+        turn_drag_coefficients(other, ca.DM.zeros(2), 1.0, 0.1, 0.5)
 
 
 def test_without_turn_drag_it_is_simulate_itself():

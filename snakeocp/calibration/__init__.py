@@ -20,7 +20,8 @@ from .parameterisation import (ALPHA_REF, AMPLITUDE_MAP_MODES, COEFFICIENTS,
 from .schedule import ENVELOPE, EnvelopeWarning, GaitPoint, Schedule, ScheduledCoefficients
 from .schedule_casadi import schedule_function
 from .schedule_fit import calibrate_schedule
-from .scheduled_run import simulate_scheduled, turn_drag_expression, turn_drag_params
+from .scheduled_run import (simulate_scheduled, turn_drag_coefficients, turn_drag_expression,
+                            turn_drag_params)
 from .shooting import FILTERS, CalibrationProblem, FitWeights
 
 __all__ = ["GAIT_SETS", "PAPER_AMPLITUDE_MAP", "CalibrationData", "GaitRun", "GaitSpec",
@@ -29,4 +30,5 @@ __all__ = ["GAIT_SETS", "PAPER_AMPLITUDE_MAP", "CalibrationData", "GaitRun", "Ga
            "CalibrationResult", "FitWeights", "Parameterisation", "check_coefficients", "fit",
            "joint_amplitude", "ENVELOPE", "EnvelopeWarning", "GaitPoint", "Schedule",
            "ScheduledCoefficients", "calibrate_schedule", "schedule_function",
-           "simulate_scheduled", "turn_drag_expression", "turn_drag_params"]
+           "simulate_scheduled", "turn_drag_coefficients", "turn_drag_expression",
+           "turn_drag_params"]

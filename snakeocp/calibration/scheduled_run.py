@@ -32,7 +32,8 @@ from ..simulate import SimulationError, SimulationInterrupted, simulate
 from ..status import Status
 from ..trajectory import Trajectory
 
-__all__ = ["turn_drag_params", "turn_drag_expression", "simulate_scheduled"]
+__all__ = ["turn_drag_params", "turn_drag_expression", "turn_drag_coefficients",
+           "simulate_scheduled"]
 
 
 def turn_drag_params(params: ControlOrientedParams, turn_drag: float,
@@ -63,6 +64,30 @@ def turn_drag_expression(c_t, turn_drag, phi_0, amplitude):
     """
     r = phi_0 / amplitude
     return c_t * (1 + turn_drag * r * r)
+
+
+def turn_drag_coefficients(model, p, turn_drag, phi_0, amplitude):
+    """A model's coefficient vector ``p`` under a commanded offset, eq. (*): c_t becomes
+    :func:`turn_drag_expression` ``(c_t, kappa, phi_0, alpha)`` and c_n grows by the
+    same increment (what :func:`turn_drag_params` gives a params object), as a CasADi
+    column; the law or predictor whose offset is a signal passes it as ``phi_0``.
+
+    Args:
+        model: the model (its ``param_names`` name c_t and c_n).
+        p: its coefficients (CasADi or numbers), ordered as ``param_names``.
+        turn_drag: kappa (>= 0).
+        phi_0: the joint offset, in the unit of ``amplitude``.
+        amplitude: the gait's amplitude alpha (nonzero).
+    """
+    import casadi as ca
+
+    names = model.param_names
+    if "c_t" not in names or "c_n" not in names:
+        raise ValueError(f"a turn drag acts on c_t and c_n; the {model.name} model has no "
+                         "such coefficients")
+    i_t, i_n = names.index("c_t"), names.index("c_n")
+    extra = turn_drag_expression(p[i_t], turn_drag, phi_0, amplitude) - p[i_t]
+    return ca.vertcat(*[p[i] + extra if i in (i_t, i_n) else p[i] for i in range(len(names))])
 
 
 def simulate_scheduled(model, gait: Gait, controller, *, timepts, params: ControlOrientedParams,

@@ -308,19 +308,8 @@ class LineOfSight:
                            "heading_error": e_theta,
                            "joint_offset_equivalent_rad": phi0}}
         if self.turn_drag > 0:
-            out["coefficients"] = _with_turn_drag(model, p, offset, w[8], w[9])
+            from ..calibration.scheduled_run import turn_drag_coefficients
+
+            out["coefficients"] = turn_drag_coefficients(model, p, w[8], offset, w[9])
         return out
 
-
-def _with_turn_drag(model, p, offset, kappa, amplitude):
-    """``p`` with ``c_t -> c_t (1 + kappa (offset/amplitude)^2)`` and ``c_n`` raised by
-    the same increment (the schedule's turn drag, calibration.scheduled_run)."""
-    from ..calibration.scheduled_run import turn_drag_expression
-
-    names = model.param_names
-    if "c_t" not in names or "c_n" not in names:
-        raise ValueError(f"a turn drag acts on c_t and c_n; the {model.name} model has no "
-                         "such coefficients")
-    i_t, i_n = names.index("c_t"), names.index("c_n")
-    extra = turn_drag_expression(p[i_t], kappa, offset, amplitude) - p[i_t]
-    return ca.vertcat(*[p[i] + extra if i in (i_t, i_n) else p[i] for i in range(p.shape[0])])

@@ -50,7 +50,6 @@ from ..closedloop import body_vector_field, full_state, joint_and_body_indices, 
 from ..gaits import JointPD, amplitude_profile
 from ..models.base import Model
 from .problem import SPEED_POWER_BUDGET, MpcLimits
-from .transcription import turn_drag_coefficients
 
 __all__ = ["GaitMpcSettings", "gait_parameter_layout", "gait_prediction", "gait_nlp",
            "GAIT_PARAMETERS"]
@@ -293,7 +292,7 @@ def gait_prediction(model: Model, settings: GaitMpcSettings,
         turn_drag: a gait schedule's turn drag kappa (>= 0) of the coefficients in
             ``P``: the prediction runs ``c_t (1 + kappa (phi_0/alpha)^2)`` (c_n raised
             by the same) at the planned ``theta``, as ``simulate --params`` runs that
-            gait (:func:`~snakeocp.mpc.transcription.turn_drag_coefficients`); 0:
+            gait (:func:`~snakeocp.calibration.turn_drag_coefficients`); 0:
             none (the graph without it).
     """
     turn_drag = float(turn_drag)
@@ -316,6 +315,8 @@ def _build_prediction(model: Model, settings: GaitMpcSettings,
     f = body_vector_field(model)
     p, nu = Pv[lay["p"]], model.n_u
     if turn_drag:           # the offset's c_t, held over the horizon as theta is
+        from ..calibration.scheduled_run import turn_drag_coefficients
+
         p = turn_drag_coefficients(model, p, turn_drag, theta[3], theta[0])
     s = Pv[lay["s0"]]
 

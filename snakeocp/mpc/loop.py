@@ -181,7 +181,7 @@ def run_mpc(plant: Model, predictor: Model, settings: MpcSettings, *, t_final: f
             each stage predicts with ``c_t (1 + kappa (m/alpha)^2)`` (c_n raised by
             the same), ``m`` the plan's joint offset from ``gait``'s wave at the
             stage's start and alpha ``gait``'s amplitude, as ``simulate --params``
-            runs an offset (:func:`~snakeocp.mpc.transcription.turn_drag_coefficients`);
+            runs an offset (:func:`~snakeocp.calibration.turn_drag_coefficients`);
             0: none (the NLP without it).
         raise_on_failure: raise :class:`MpcError` when the plant's integrator fails.
     """

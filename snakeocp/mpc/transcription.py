@@ -34,8 +34,7 @@ from ..gaits import Gait, amplitude_profile
 from ..models.base import Model
 from .problem import MpcSettings
 
-__all__ = ["Transcription", "transcribe", "parameter_layout", "stage_dynamics",
-           "turn_drag_coefficients"]
+__all__ = ["Transcription", "transcribe", "parameter_layout", "stage_dynamics"]
 
 
 def parameter_layout(model: Model, turn_drag: bool = False) -> dict[str, slice]:
@@ -48,7 +47,7 @@ def parameter_layout(model: Model, turn_drag: bool = False) -> dict[str, slice]:
     ``stage_power`` (the bound on ``|phi'|^2`` at every node ``k >= 1``:
     ``power_peak`` * power budget / power_scale), see :func:`power_parameters`;
     with a turn drag, last, ``turn_drag`` (a gait schedule's kappa, see
-    :func:`turn_drag_coefficients`).
+    :func:`snakeocp.calibration.turn_drag_coefficients`).
 
     Args:
         model: the prediction model.
@@ -123,31 +122,6 @@ def stage_dynamics(model: Model, dt: float, substeps: int) -> ca.Function:
                            ["z_next"])
 
     return model.cached(("mpc_stage", float(dt), int(substeps)), build)
-
-
-def turn_drag_coefficients(model: Model, p, turn_drag, offset, amplitude):
-    """``p`` with a gait schedule's turn drag at the joint ``offset``: c_t becomes
-    :func:`snakeocp.calibration.turn_drag_expression` ``(c_t, kappa, offset, alpha)``
-    and c_n grows by the same increment (what ``simulate --params fitted.toml`` runs
-    at that offset, :func:`snakeocp.calibration.scheduled_run.turn_drag_params`), as
-    a CasADi column of the model's coefficients.
-
-    Args:
-        model: the prediction model (its ``param_names`` name c_t and c_n).
-        p: its coefficients (CasADi or numbers).
-        turn_drag: kappa (>= 0).
-        offset: the joint offset phi_0, in the unit of ``amplitude``.
-        amplitude: the gait's amplitude alpha (nonzero).
-    """
-    from ..calibration.scheduled_run import turn_drag_expression
-
-    names = model.param_names
-    if "c_t" not in names or "c_n" not in names:
-        raise ValueError(f"a turn drag acts on c_t and c_n; the {model.name} model has no "
-                         "such coefficients")
-    i_t, i_n = names.index("c_t"), names.index("c_n")
-    extra = turn_drag_expression(p[i_t], turn_drag, offset, amplitude) - p[i_t]
-    return ca.vertcat(*[p[i] + extra if i in (i_t, i_n) else p[i] for i in range(len(names))])
 
 
 @dataclass(frozen=True, eq=False)
@@ -254,6 +228,8 @@ def _gait_wave(g, n: int, t):
 
 def _coefficient_function(model: Model, lay: dict, n_par: int) -> ca.Function:
     """``(x, t, P) -> p`` of :attr:`Transcription.coefficients` (with a turn drag)."""
+    from ..calibration.scheduled_run import turn_drag_coefficients
+
     x = ca.SX.sym("x", model.n_x)
     t = ca.SX.sym("t")
     P = ca.SX.sym("P", n_par)
