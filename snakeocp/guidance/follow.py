@@ -186,7 +186,8 @@ class _EventRun:
             # IDACalcIC can fail its line search on a z0 that is already consistent
             # to rounding (seen at a waypoint event, and at chunk restarts of the
             # complex model with the heading notch): start it a hair away, and if
-            # its line search fails again, trust the consistent z0, skip IDACalcIC
+            # its line search fails again, integrate without IDACalcIC (z0 then only
+            # seeds the first step's Newton iteration; as accurate: the tests)
             z0 = args["z0"]
             args["z0"] = z0 * (1 + 1e-7) + 1e-9
             try:
