@@ -61,8 +61,10 @@ def current(t_final, summary, ax):
             res = run_setup(s, t_final=t_final)
             out = res.summary()
             summary[f"current_{model}_{guidance}"] = out
+            tc = out["convergence_time"]
             print(f"  {model:<17} {guidance:<4}: end period-mean e = "
-                  f"{out['cross_track_error']:+.4f} m, converged at {out['convergence_time']}")
+                  f"{out['cross_track_error']:+.4f} m, converged at "
+                  f"{tc if tc is None else round(tc, 2)} s")
             ax.plot(res.t, res.period_mean_cross_track, ls, label=f"{model}, {guidance}")
     ax.axhspan(-0.05, 0.05, color="0.9")
     ax.set(xlabel="t [s]", ylabel="period-mean e [m]",

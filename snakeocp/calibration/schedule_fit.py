@@ -49,11 +49,17 @@ __all__ = ["GaitFit", "fit_gait", "fit_schedule", "constant_schedule", "evaluate
            "training_leave_one_out"]
 
 
-def _loo(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares coefficients and the leave-one-out RMS error (hat matrix)."""
+def _loo_residuals(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares coefficients and each point's leave-one-out residual (hat matrix):
+    ``y_i`` minus the fit without point ``i`` at it."""
     coef, *_ = np.linalg.lstsq(X, y, rcond=None)
     H = X @ np.linalg.pinv(X)
-    r = (y - X @ coef) / np.maximum(1 - np.diag(H), 1e-12)
+    return coef, (y - X @ coef) / np.maximum(1 - np.diag(H), 1e-12)
+
+
+def _loo(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares coefficients and the leave-one-out RMS error (hat matrix)."""
+    coef, r = _loo_residuals(X, y)
     return coef, float(np.sqrt(np.mean(r ** 2)))
 
 
@@ -218,9 +224,7 @@ def leave_one_out_values(fits: list[GaitFit], schedule: Schedule,
         for q, poly in schedule.quantities[pat].items():
             X = LogPolynomial.basis(poly.terms, U)
             y = np.log([(first if q == "turn_drag" else fits)[i].values[q] for i in idx])
-            coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-            h = np.diag(X @ np.linalg.pinv(X))
-            pred = y - (y - X @ coef) / np.maximum(1 - h, 1e-12)
+            pred = y - _loo_residuals(X, y)[1]
             for j, i in enumerate(idx):
                 out[i][q] = float(np.exp(pred[j]))
     return out
