@@ -161,7 +161,7 @@ def exit_now(status: int) -> None:
         sys.stdout.flush()
         sys.stderr.flush()
         ctypes.CDLL(None).fflush(None)      # what C libraries printed, buffered
-    except (OSError, ValueError, AttributeError):
+    except (OSError, ValueError, AttributeError, TypeError):   # TypeError: Windows
         return
     os._exit(status)
 
