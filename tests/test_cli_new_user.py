@@ -258,3 +258,15 @@ def test_sweep_refuses_a_point_too_long_to_hold(tmp_path, capsys):
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert "periods * samples_per_period" in line, line
     assert not out.exists()
+
+
+def test_offset_and_offset_deg_together_are_refused(tmp_path, capsys):
+    """With a gait schedule, --offset-deg was used and --offset dropped without a word."""
+    from snakeocp.calibration.schedule import Schedule
+
+    path = Schedule.constant().save(tmp_path / "s.toml")
+    assert main(["simulate", "--model", "control-oriented", "--params", str(path),
+                 "--alpha-deg", "20", "--offset-deg", "0:5:3", "--offset", "0:5:0.01",
+                 "--t-final", "6"]) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "--offset" in line and "--offset-deg" in line and "not both" in line, line

@@ -106,6 +106,9 @@ def scheduled_gait(args, schedule, pattern, omega, beta, default_amplitude, defa
     from ..gaits import Gait, OffsetSchedule
     from ._common import declared_model
 
+    if args.offset_deg and args.offset:
+        raise ValueError("give --offset (in metres) or --offset-deg (the complex model's "
+                         "joint angle), not both")
     alpha, sc = scheduled_point(args, schedule, pattern, omega, beta, default_amplitude, ctrl,
                                 n_links)
     paper_k = declared_model(args.model).joint.per_radian
