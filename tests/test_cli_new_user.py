@@ -270,3 +270,19 @@ def test_offset_and_offset_deg_together_are_refused(tmp_path, capsys):
                  "--t-final", "6"]) == 2
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert "--offset" in line and "--offset-deg" in line and "not both" in line, line
+
+
+# ------------------------------------------- a value in radians and in degrees
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--model", "complex", "--omega", "2", "--omega-deg", "100"],
+    ["simulate", "--model", "complex", "--beta", "0.5", "--beta-deg", "30"],
+    ["sweep", "--model", "complex", "--grid", "alpha=0.3", "--set", "omega=1",
+     "--set", "omega_deg=60", "--out", "unused.jsonl"]])
+def test_a_value_given_twice_is_refused(argv, capsys, tmp_path, monkeypatch):
+    """simulate took --omega-deg over --omega (and --beta-deg over --beta), sweep's
+    later --set over the earlier one, without a word."""
+    monkeypatch.chdir(tmp_path)
+    assert main([*argv, "--t-final", "1"] if argv[0] == "simulate" else argv) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "not both" in line or "given twice" in line, line
+    assert list(tmp_path.iterdir()) == []

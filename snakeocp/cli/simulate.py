@@ -11,7 +11,7 @@ from ..reports import trajectory_summary
 from ..scenarios import DEFAULT_AMPLITUDE, SCENARIOS, paper_scenario, sample_times
 from ..simulate import SIMULATE_SOLVERS, SimulationInterrupted, simulate
 from ._common import (Progress, add_json_flag, check_validity, emit_json, info, joint_value,
-                      model_params)
+                      model_params, pick_rad_or_deg)
 from ._output import Output, atomic_write, partial_path
 from ._schedule import load_schedule_arg, scheduled_gait
 
@@ -120,12 +120,12 @@ def resolve_run(args, record: bool = False):
     alpha = (default_amplitude if schedule is not None else    # replaced by the schedule's
              joint_value(args.alpha_deg, args.alpha, default_amplitude,
                          model=args.model, option="alpha"))
-    omega = (math.radians(args.omega_deg) if args.omega_deg is not None else
-             args.omega if args.omega is not None else
-             gait.frequency if gait else math.radians(120.0))
-    beta = (math.radians(args.beta_deg) if args.beta_deg is not None else
-            args.beta if args.beta is not None else
-            gait.phase_shift if gait else math.radians(40.0))
+    omega = pick_rad_or_deg(args.omega_deg, args.omega,
+                            gait.frequency if gait else math.radians(120.0),
+                            conflict="give --omega or --omega-deg, not both")
+    beta = pick_rad_or_deg(args.beta_deg, args.beta,
+                           gait.phase_shift if gait else math.radians(40.0),
+                           conflict="give --beta or --beta-deg, not both")
     offset = (OffsetSchedule(tuple(args.offset)) if args.offset else
               gait.offset if gait else OffsetSchedule())
     gait = Gait(pattern, alpha, omega, beta, offset)

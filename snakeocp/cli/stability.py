@@ -67,8 +67,10 @@ MAX_WARMUP_PERIODS = 10_000
 def _gait_and_params(args, ctrl):
     """``(gait, params, schedule details or None)``: with a gait schedule in
     ``--params``, ``--alpha-deg`` is the complex-model gait the run stands for."""
-    omega = pick_rad_or_deg(args.omega_deg, args.omega, math.radians(120.0))
-    beta = pick_rad_or_deg(args.beta_deg, args.beta, math.radians(40.0))
+    omega = pick_rad_or_deg(args.omega_deg, args.omega, math.radians(120.0),
+                            conflict="give --omega or --omega-deg, not both")
+    beta = pick_rad_or_deg(args.beta_deg, args.beta, math.radians(40.0),
+                           conflict="give --beta or --beta-deg, not both")
     schedule = load_schedule_arg(args)
     if schedule is None:
         alpha = joint_value(args.alpha_deg, args.alpha, PAPER_AMPLITUDE[args.model],

@@ -8,17 +8,15 @@ Examples::
     snakeocp sweep --model control-oriented --random c_n=3:7 --random mu_n=0.2:0.6 \\
         --samples 200 --seed 1 --out mc.jsonl --scheduler tcp://10.0.0.5:8786
 
-Grid values: ``NAME=v1,v2,...`` or ``NAME=START:STOP:COUNT`` (COUNT evenly
-spaced values, both ends included). Random ranges: ``NAME=LOW:HIGH``. Names
-ending in ``_deg`` (``alpha_deg``, ``omega_deg``, ``beta_deg``, ``offset_deg``)
-take degrees (``alpha_deg`` and ``offset_deg`` only for the complex model); the
-results are in SI units. Running the same command again resumes the sweep.
+Grid values: ``NAME=v1,v2,...`` or ``NAME=START:STOP:COUNT`` (COUNT evenly spaced values,
+both ends included). Random ranges: ``NAME=LOW:HIGH``. Names ending in ``_deg`` (``alpha``,
+``omega``, ``beta``, ``offset``) take degrees (``alpha_deg``, ``offset_deg`` only for the
+complex model); results are in SI units. The same command again resumes the sweep.
 
-With ``--params fitted.toml`` (a gait schedule of ``snakeocp calibrate
---schedule``) on the control-oriented model, every point runs the schedule's
-coefficients and amplitude map at its gait; the gait is the complex-model gait it
-stands for, ``alpha_deg`` and ``offset_deg`` in degrees of joint angle, and the
-powers are in complex-model watts (``power_factor`` per point in the file).
+With ``--params fitted.toml`` (a gait schedule of ``snakeocp calibrate``) on the
+control-oriented model, every point runs the schedule's coefficients and amplitude
+map at its gait, the complex-model gait it stands for (``alpha_deg``, ``offset_deg``
+in degrees of joint angle); powers in complex-model watts (``power_factor`` per point).
 """
 
 from __future__ import annotations
@@ -138,6 +136,8 @@ def parse_fixed(texts, model: str) -> dict:
     for text in texts or []:
         name, value = _split_assignment(text, "--set")
         name, factor = _convert_name(name, model)
+        if name in out:                 # omega and omega_deg alike: one would be dropped
+            raise ValueError(f"--set {name} given twice")
         out[name] = _number(value, "--set", name) * factor
     return out
 
