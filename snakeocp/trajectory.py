@@ -64,7 +64,7 @@ def read_columns_csv(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
             {n: u for n, u in zip(names, units) if u})
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)   # its own __repr__ (compact)
 class Trajectory:
     """A simulated trajectory.
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import platform
@@ -151,6 +152,14 @@ def sha256(data: bytes = b""):
     Args:
         data: the first bytes to hash.
     """
+    return _sha256_implementation()(data)
+
+
+@functools.lru_cache(maxsize=None)
+def _sha256_implementation():
+    """The SHA-256 constructor, looked up once: an import that fails is not cached by
+    Python, so trying ``_sha2`` on every call searched ``sys.path`` again each time
+    (12 look-ups, about 1 ms, in one warm Fig. 5 run on Python 3.11)."""
     try:
         from _sha2 import sha256 as implementation          # Python >= 3.12
     except ImportError:
@@ -158,7 +167,7 @@ def sha256(data: bytes = b""):
             from _sha256 import sha256 as implementation    # Python <= 3.11
         except ImportError:
             from hashlib import sha256 as implementation
-    return implementation(data)
+    return implementation
 
 
 def sha256_file(path: Path) -> str:

@@ -39,7 +39,7 @@ OUTPUT_NAMES = ("cm_position", "cm_velocity", "heading", "forward_velocity",
 STORED_GRAPH = ("stored_graph",)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)   # its own __repr__ (compact)
 class Model:
     """A snake-robot model as a set of CasADi Functions with named inputs.
 
