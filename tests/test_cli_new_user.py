@@ -286,3 +286,18 @@ def test_a_value_given_twice_is_refused(argv, capsys, tmp_path, monkeypatch):
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert "not both" in line or "given twice" in line, line
     assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------- sweep: local worker count
+def test_sweep_refuses_more_workers_than_the_machine_holds(tmp_path, monkeypatch, capsys):
+    """--workers 1000 started 1000 Python processes with CasADi (about 200 MB each)
+    on a 2-core machine; now at most 4 per core, refused before the sweep."""
+    import os
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    out = tmp_path / "s.jsonl"
+    assert main(["sweep", "--model", "control-oriented", "--grid", "alpha=0.03,0.05",
+                 "--workers", "9", "--out", str(out)]) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "workers must be at most 8" in line and "got 9" in line, line
+    assert not out.exists()

@@ -151,6 +151,10 @@ def check_dask_scheduler(address: str, timeout: float = 3.0) -> None:
                      f"within the connect timeout of {timeout:g} s)")
 
 
+#: the most local worker processes per core (more only share the cores, at ~200 MB each)
+WORKERS_PER_CORE = 4
+
+
 def run_sweep(spec: SweepSpec, path, *, workers: int | None = None,
               scheduler: str | None = None, connect_timeout: float = 3.0,
               progress: Callable[[float, float], None] | None = None) -> SweepRun:
@@ -173,6 +177,12 @@ def run_sweep(spec: SweepSpec, path, *, workers: int | None = None,
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers
                                 or workers < 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    cores = os.cpu_count() or 1
+    if scheduler is None and workers is not None and workers > WORKERS_PER_CORE * cores:
+        raise ValueError(f"workers must be at most {WORKERS_PER_CORE * cores} "
+                         f"({WORKERS_PER_CORE} per core of this machine's {cores}), got "
+                         f"{workers}: each is a Python process with CasADi (about 200 MB); "
+                         "a cluster is --scheduler's")
     if scheduler is not None:
         check_scheduler(scheduler, connect_timeout)
         try:
