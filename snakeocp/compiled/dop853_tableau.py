@@ -3,13 +3,14 @@ orders 8 and 5(3) (E. Hairer, S. P. Norsett, G. Wanner, *Solving Ordinary
 Differential Equations I*, 2nd ed., Springer 1993, Sec. II.10; the values of
 Hairer's published ``dop853``).
 
-Data only, read by :mod:`snakeocp.compiled.native`, which writes them into the C
-of its integrator. Stages are numbered from 0: stages 0-11 make a step, stage 12
-is the derivative at the step's end (its row of ``A`` holds the weights ``B``).
-Each row of ``A`` and ``E5``, ``E3`` is a dict ``{stage: coefficient}`` of its
-nonzero entries. The method's 7th-order dense output (three more stages) is left
-out: at the stability limit of these closed loops it misses the stiff joint
-states by 1e-3 where the step ends are within 1e-6 (see ``native``).
+Data only, read by :mod:`snakeocp.compiled.dop853_c`, which writes them into the C
+of the integrator of :mod:`snakeocp.compiled.native`. Stages are numbered from 0:
+stages 0-11 make a step, stage 12 is the derivative at the step's end (its row of
+``A`` holds the weights ``B``). Each row of ``A`` and ``E5``, ``E3`` is a dict
+``{stage: coefficient}`` of its nonzero entries. The method's 7th-order dense
+output (three more stages) is left out: at the stability limit of these closed
+loops it misses the stiff joint states by 1e-3 where the step ends are within
+1e-6 (see ``native``).
 """
 
 N_STAGES = 12
