@@ -255,6 +255,36 @@ def test_a_deferred_function_whose_graph_is_gone_is_built_anew(cache):
     assert np.array_equal(np.array(g(x, p)), np.array(_function("g_test", 2.0)(x, p)))
 
 
+def test_a_deferred_function_never_loads_another_body_from_a_graph_replaced_under_it(cache):
+    """Another process stores the same graph again with its Functions in another
+    order after this one read the head: where the deferred g was, the new file holds
+    f's body, of the same size. g is then built anew (its checksum fails), never
+    deserialised from f's body."""
+    from snakeocp.compiled.graphs import DeferredFunction
+
+    calls = []
+
+    def build():
+        calls.append(1)
+        return {"f": _function("f_test", 3.0), "g": _function("g_test", 4.0)}, {}
+
+    compiled.load_or_build("demo", {}, build, lazy=("g",))
+    fns, _ = compiled.load_or_build("demo", {}, build, lazy=("g",))
+    assert isinstance(fns["g"], DeferredFunction) and len(calls) == 1
+    (path,) = cache.glob("demo-*.graph")
+    head = json.loads(path.read_bytes().split(b"\n")[1])
+    assert head["functions"]["f"][1] == head["functions"]["g"][1]      # same sizes
+    path.unlink()
+    compiled.load_or_build("demo", {}, lambda: ({"g": _function("g_test", 4.0),
+                                                 "f": _function("f_test", 3.0)}, {}), lazy=("g",))
+    moved = json.loads(path.read_bytes().split(b"\n")[1])["functions"]
+    assert moved["f"][0] == head["functions"]["g"][0]         # f now lies where g was
+    g = fns["g"].load()
+    assert len(calls) == 2 and g.name() == "g_test"
+    x, p = np.array([0.1, 0.2, -0.3, 0.4]), np.array([1.5, -2.0])
+    assert np.array_equal(np.array(g(x, p)), np.array(_function("g_test", 4.0)(x, p)))
+
+
 def test_the_cache_keys_sha256_is_hashlibs():
     """compiled._common.sha256 (CPython's own SHA-256, so that a run does not load
     OpenSSL for hashlib) gives hashlib's digests, fed at once or in pieces."""
