@@ -301,3 +301,21 @@ def test_sweep_refuses_more_workers_than_the_machine_holds(tmp_path, monkeypatch
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert "workers must be at most 8" in line and "got 9" in line, line
     assert not out.exists()
+
+
+# ------------------------------------------------ mpc: options of the other run
+@pytest.mark.parametrize("argv, named", [
+    (["--objective", "speed", "--path", "{path}"], "--path is for the path objective"),
+    (["--plant-gradients", "oracle"], "--plant-gradients is an option of --decision gait"),
+    (["--decision", "gait", "--objective", "speed", "--max-iter", "5"],
+     "--max-iter is an option of --decision acceleration")])
+def test_mpc_refuses_options_the_run_would_drop(argv, named, tmp_path, capsys):
+    """A waypoint path under the speed objective, --plant-gradients for the
+    acceleration MPC and --max-iter for the gait MPC ran without them and without a
+    word; now refused (their defaults, which every settings file records, pass)."""
+    path = tmp_path / "p.toml"
+    path.write_text("waypoints = [[0, 0], [5, 0]]\n")
+    argv = [a.format(path=path) for a in argv]
+    assert main(["mpc", "--plant", "control-oriented", "--t-final", "3", *argv]) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert named in line, line

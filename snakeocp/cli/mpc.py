@@ -103,7 +103,20 @@ def _resolve_decision_defaults(args) -> None:
             record_resolved(args, **{dest: value})
 
 
+#: options of one --decision only, and their defaults: another value for a run of
+#: the other decision would be dropped without a word (a settings file records the
+#: defaults of both, so a rerun from it must pass)
+ONLY_FOR = {"plant_gradients": ("gait", "measured"), "max_iter": ("acceleration", 100)}
+
+
 def _check(args) -> None:
+    for dest, (decision, default) in ONLY_FOR.items():
+        if getattr(args, dest) != default and args.decision != decision:
+            raise ValueError(f"--{dest.replace('_', '-')} is an option of --decision "
+                             f"{decision}, not of --decision {args.decision}")
+    if args.objective == "speed" and args.path != "line":
+        raise ValueError("--path is for the path objective; --objective speed swims for "
+                         "speed")
     for name in ("rate", "t_final"):
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0):
