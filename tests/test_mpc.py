@@ -254,11 +254,15 @@ def test_waypoint_path_switches_segments_on_the_circle_of_acceptance(predictor):
 
 def test_failed_solves_fall_back_to_the_shifted_plan(predictor):
     """IPOPT with one iteration cannot converge: every step falls back, each is
-    counted, and the plant still gets a control at every step."""
+    counted, and the plant still gets a control at every step; a run in which no
+    solve succeeded has not succeeded, and says so."""
+    from snakeocp.status import Status
+
     s = MpcSettings(nlp_solver="ipopt", stages=6, max_iter=1, compile=False)
     res = run_mpc(predictor, predictor, s, t_final=1.0, raise_on_failure=False)
     assert res.failures == res.solved.size == 10
-    assert res.status.ok
+    assert res.status is Status.SOLVER_FAILED and not res.success
+    assert "all 10 solves failed" in res.message and "fallback plan" in res.message
     assert np.all(np.isfinite(res.commands)) and res.trajectory.t[-1] == pytest.approx(1.0)
     assert np.any(res.commands != 0)
 

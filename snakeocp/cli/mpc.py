@@ -127,6 +127,7 @@ def _check(args) -> None:
         raise ValueError(f"--links must be an integer >= 2, got {args.links}")
     if args.max_iter < 1:
         raise ValueError(f"--max-iter must be an integer >= 1, got {args.max_iter}")
+    _check_start_and_current(args)
     horizon = 3.0 if args.horizon is None else args.horizon     # about one gait period
     if horizon * args.rate > MAX_STAGES:
         raise ValueError(f"--horizon {horizon:g} s at --rate {args.rate:g} Hz is "
@@ -139,6 +140,29 @@ def _check(args) -> None:
 
 #: the most prediction stages and closed-loop steps one run takes
 MAX_STAGES, MAX_STEPS = 2000, 1_000_000
+#: the largest start coordinate [m]: the longest run (MAX_STEPS at 10 Hz, 1e5 s) at
+#: the robot's speed (about 0.1 m/s) covers 10 km
+MAX_START = 1e4
+#: the largest current speed [m/s]: ten times the robot's own speed (about 0.1 m/s)
+MAX_CURRENT = 1.0
+
+
+def _check_start_and_current(args) -> None:
+    """Refuse a start or a current the controller cannot make sense of (a start
+    at 1e300 m made every solve fail).
+
+    Args:
+        args: the parsed arguments (``start_position``, ``current``).
+    """
+    x, y = args.start_position
+    if max(abs(x), abs(y)) > MAX_START:
+        raise ValueError(f"--start-position ({x:g}, {y:g}) m is outside the range "
+                         f"[-{MAX_START:g}, {MAX_START:g}] m of each coordinate")
+    speed = math.hypot(*args.current)
+    if speed > MAX_CURRENT:
+        raise ValueError(f"--current ({args.current[0]:g}, {args.current[1]:g}) m/s has "
+                         f"|V| = {speed:g} m/s, outside the range [0, {MAX_CURRENT:g}] m/s "
+                         "(ten times the robot's speed)")
 
 
 def run(args) -> int:

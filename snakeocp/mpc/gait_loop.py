@@ -43,7 +43,7 @@ from .gait_gradients import GaitHistory
 from .gait_prediction import GaitMpcSettings, gait_nlp, gait_parameter_layout, gait_prediction
 from .loop import MpcError
 from .power import power_map
-from .result import MpcResult
+from .result import MpcResult, run_status
 
 #: periods a changed gait is held before the period that measures it: the plant's
 #: period means settle within about one (after +1 deg of beta: 38 % of the steady
@@ -162,6 +162,9 @@ def run_gait_mpc(plant: Model, predictor: Model, settings: GaitMpcSettings, *,
     loop = _GaitLoop(plant, predictor, settings, pp, predictor.params_vector(predictor_params),
                      gait, turn_drag)
     status, message = loop.run(x, t_final, progress)
+    status, message = run_status(loop.log["solved"], status, message,
+                                 "the gait in force, kept at every failed update "
+                                 "(from the start gait)")
     result = loop.result(status, message)
     return check_result(result, raise_on_failure, MpcError)
 

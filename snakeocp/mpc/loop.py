@@ -36,7 +36,7 @@ from ..trajectory import Trajectory
 from .estimate import command_map, state_map
 from .power import power_map
 from .problem import SPEED_POWER_BUDGET, MpcSettings
-from .result import MpcResult
+from .result import MpcResult, run_status
 from .solvers import PredictionSolver, StepSolution
 from .transcription import Transcription, gait_vector, power_parameters, transcribe
 
@@ -202,9 +202,15 @@ def run_mpc(plant: Model, predictor: Model, settings: MpcSettings, *, t_final: f
     loop = _Loop(plant, predictor, settings, pp, predictor.params_vector(predictor_params),
                  path, gait, samples, float(turn_drag))
     status, message = loop.run(x, int(round(t_final / settings.dt)), t_final, progress)
+    status, message = run_status(loop.steps["solved"], status, message, FALLBACK)
     result = _result(plant, pp, np.array(loop.ts), np.array(loop.xs), np.array(loop.cmds),
                      samples, path, settings, gait, loop, status, message)
     return check_result(result, raise_on_failure, MpcError)
+
+
+#: what the plant runs when a step's solve fails (``_Loop.control``), in words
+FALLBACK = ("the fallback plan: the start roll-out of the joint PD tracking the gait, "
+            "shifted one step at each failed solve")
 
 
 class _Loop:

@@ -11,7 +11,7 @@ from ..status import Status
 from ..trajectory import Trajectory, write_columns_csv
 from .problem import MpcSettings
 
-__all__ = ["MpcResult"]
+__all__ = ["MpcResult", "run_status"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,3 +133,21 @@ class MpcResult:
             path: the file to write.
         """
         return write_columns_csv(path, self.columns())
+
+
+def run_status(solved, status: Status, message: str, fallback: str) -> tuple[Status, str]:
+    """The run's outcome with its solves counted: a run whose every solve failed
+    did not control the plant (it ran ``fallback`` throughout), so it did not
+    succeed, whatever the plant's integrator did.
+
+    Args:
+        solved: whether each step's solve succeeded, (M,).
+        status: the plant integration's status.
+        message: the plant integration's message.
+        fallback: what the plant ran in place of a solved plan, in words.
+    """
+    solved = np.asarray(solved, dtype=bool)
+    if not status.ok or solved.size == 0 or solved.any():
+        return status, message
+    return Status.SOLVER_FAILED, (f"all {solved.size} solves failed, so the controller "
+                                  f"never steered: the plant ran throughout on {fallback}")

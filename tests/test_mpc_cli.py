@@ -1,0 +1,49 @@
+"""``snakeocp mpc`` on the command line: a run whose every solve failed is a failed
+run, the start and current are bounded, ``--power-backoff`` is an option."""
+
+import json
+
+import numpy as np
+import pytest
+
+from snakeocp.cli import main
+from snakeocp.status import Status
+
+
+def test_run_status_fails_only_when_no_solve_succeeded():
+    from snakeocp.mpc.result import run_status
+
+    ok, integ = Status.SUCCESS, Status.INTEGRATOR_FAILED
+    status, message = run_status([False, False, False], ok, "", "the fallback")
+    assert status is Status.SOLVER_FAILED
+    assert "all 3 solves failed" in message and "the fallback" in message
+    # one success among failures, no solve at all, or the plant's own failure: kept
+    assert run_status([False, True, False], ok, "", "x") == (ok, "")
+    assert run_status(np.zeros(0, bool), ok, "", "x") == (ok, "")
+    assert run_status([False], integ, "plant stopped", "x") == (integ, "plant stopped")
+
+
+def test_a_run_whose_every_solve_failed_exits_1_and_keeps_its_trajectory(tmp_path, capsys):
+    """IPOPT with one iteration cannot converge: before, such a run said 'success'
+    with exit status 0."""
+    out = tmp_path / "mpc.csv"
+    rc = main(["mpc", "--nlp-solver", "ipopt", "--max-iter", "1", "--t-final", "0.3",
+               "--out", str(out), "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 1
+    assert data["failures"] == data["steps"] == 3
+    assert data["status"] == "solver_failed"
+    assert "all 3 solves failed" in data["message"] and "fallback" in data["message"]
+    kept = tmp_path / "mpc.partial.csv"
+    assert not out.exists() and len(kept.read_text().splitlines()) > 3
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["--start-position", "0", "1e300"], "--start-position"),
+    (["--start-position", "2e4", "0"], "[-10000, 10000]"),
+    (["--current", "100", "0"], "--current"),
+    (["--current", "0.8", "0.8"], "[0, 1] m/s")])
+def test_absurd_start_or_current_is_refused(argv, word, capsys):
+    assert main(["mpc", "--t-final", "1", *argv]) == 2
+    err = capsys.readouterr().err
+    assert word in err and len(err.strip().splitlines()) == 1
