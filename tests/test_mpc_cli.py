@@ -47,3 +47,42 @@ def test_absurd_start_or_current_is_refused(argv, word, capsys):
     assert main(["mpc", "--t-final", "1", *argv]) == 2
     err = capsys.readouterr().err
     assert word in err and len(err.strip().splitlines()) == 1
+
+
+def _json_run(argv, capsys):
+    rc = main(argv + ["--json"])
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    return json.loads(out.out)
+
+
+def test_power_backoff_is_recorded_and_a_rerun_survives_a_change_of_its_default(
+        tmp_path, capsys, monkeypatch):
+    import tomllib
+
+    import snakeocp.mpc.problem as problem
+
+    out = tmp_path / "m.csv"
+    first = _json_run(["mpc", "--plant", "control-oriented", "--horizon", "1", "--t-final",
+                       "0.5", "--out", str(out)], capsys)
+    cfg = tmp_path / "m.csv.settings.toml"
+    recorded = tomllib.loads(cfg.read_text())["power-backoff"]
+    assert recorded == first["settings"]["power_backoff"] == problem.PATH_POWER_BACKOFF
+    monkeypatch.setattr(problem, "PATH_POWER_BACKOFF", 0.2)      # the default changes
+    again_out = tmp_path / "again.csv"
+    again = _json_run(["mpc", "--config", str(cfg), "--out", str(again_out)], capsys)
+    assert again["settings"]["power_backoff"] == recorded
+    assert again_out.read_bytes() == out.read_bytes()
+    for key in ("final_position", "mean_power", "iterations_total"):
+        assert again[key] == first[key]
+    # given, it is used
+    given = _json_run(["mpc", "--plant", "control-oriented", "--horizon", "1", "--t-final",
+                       "0.5", "--power-backoff", "0.1"], capsys)
+    assert given["settings"]["power_backoff"] == 0.1
+
+
+@pytest.mark.parametrize("value", ["0.5", "-0.01", "1"])
+def test_a_bad_power_backoff_is_refused_in_one_line(value, capsys):
+    assert main(["mpc", "--t-final", "1", "--power-backoff", value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--power-backoff" in err[0] and "[0, 0.5)" in err[0]

@@ -76,6 +76,10 @@ def register(sub) -> None:
     p.add_argument("--power-budget", type=float,
                    help="mean power budget [W of the plant] (default: 0.195 W for speed, the "
                         "gait's plant power for path)")
+    p.add_argument("--power-backoff", type=float,
+                   help="the share of --power-budget the NLP keeps in reserve: it holds "
+                        "(1 - b) times the budget, in [0, 0.5) (default 0.04 for the path "
+                        "objective, 0 for speed; --decision gait 0.001)")
     p.add_argument("--tol", type=float,
                    help="fatrop / IPOPT tolerance (default 1e-6; --decision gait 1e-8)")
     p.add_argument("--max-iter", type=int, default=100,
@@ -123,6 +127,9 @@ def _check(args) -> None:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {v}")
     if args.horizon is not None and not (math.isfinite(args.horizon) and args.horizon > 0):
         raise ValueError(f"--horizon must be > 0 s, got {args.horizon}")
+    b = args.power_backoff
+    if b is not None and not 0 <= b < 0.5:
+        raise ValueError(f"--power-backoff must be in [0, 0.5), got {b:g}")
     if args.links < 2:
         raise ValueError(f"--links must be an integer >= 2, got {args.links}")
     if args.max_iter < 1:
@@ -187,7 +194,8 @@ def run(args) -> int:
     stages = max(1, int(round(horizon * args.rate)))
     settings = MpcSettings(objective=args.objective, stages=stages, rate=args.rate,
                            nlp_solver=args.nlp_solver, tol=args.tol, max_iter=args.max_iter,
-                           power_budget=args.power_budget)
+                           power_budget=args.power_budget, power_backoff=args.power_backoff)
+    record_resolved(args, power_backoff=settings.power_backoff)
     current = tuple(float(c) for c in args.current)
     pred, schedule = _predictor(args, current, RAM2016_GAIT)
     plant = make_model(args.plant, _with_current(paper_params(args.plant, args.links), current),
@@ -243,8 +251,10 @@ def _run_gait(args) -> int:
     horizon = 3.0 if args.horizon is None else args.horizon
     budget = SPEED_POWER_BUDGET if args.power_budget is None else args.power_budget
     record_resolved(args, horizon=horizon, power_budget=budget)
+    backoff = {} if args.power_backoff is None else {"power_backoff": args.power_backoff}
     settings = GaitMpcSettings(interval=interval, horizon=horizon, power_budget=budget,
-                               tol=args.tol, plant_gradients=args.plant_gradients)
+                               tol=args.tol, plant_gradients=args.plant_gradients, **backoff)
+    record_resolved(args, power_backoff=settings.power_backoff)
     current = tuple(float(c) for c in args.current)
     pred, schedule = _predictor(args, current, BEST_SINUSOIDAL_GAIT)
     plant = make_model(args.plant, _with_current(paper_params(args.plant, args.links), current),
