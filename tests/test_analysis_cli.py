@@ -47,7 +47,8 @@ def test_stability_non_converging_reports_last_residual():
     assert r.returncode == 1
     assert "last residual" in r.stderr
     d = json.loads(r.stdout)
-    assert d["status"].startswith("failed")
+    assert d["status"] == "max_iterations"          # the words apart, in `message`
+    assert "last residual" in d["message"]
     assert d["last_residual"] > 1e-9 and len(d["newton_residual_history"]) == 2
 
 

@@ -173,8 +173,10 @@ def test_stability_says_why_its_integrator_failed(capsys):
     # a failed run (exit 1), in the words main uses for one, not a refused input's
     assert captured.err.strip().splitlines()[-1].startswith(
         "snakeocp stability: the run failed: the integrator failed during shooting")
-    assert ".cpp" not in out["status"] and "Consult" not in out["status"], out["status"]
-    assert out["status"].startswith("failed: the integrator failed during shooting: the ")
+    assert ".cpp" not in out["message"] and "Consult" not in out["message"], out["message"]
+    # status and message apart, as every other command writes them
+    assert out["status"] == "integrator_failed"
+    assert out["message"].startswith("the integrator failed during shooting: the ")
 
 
 # ------------------------------------------- refusals in the options' own words

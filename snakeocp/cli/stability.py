@@ -123,7 +123,8 @@ def run(args) -> int:
     except ShootingError as err:
         info(f"snakeocp stability: the run failed: {err}")     # exit 1, not bad input
         if args.json:
-            out.update(status=f"failed: {err}", newton_residual_history=err.history,
+            out.update(status=str(err.status), message=str(err),
+                       newton_residual_history=err.history,
                        last_residual=err.last_residual)
             emit_json(out)
         return 1
@@ -132,7 +133,7 @@ def run(args) -> int:
     eq = analyse_straight(model, params, forward_velocity=U, kp=ctrl.kp, kd=ctrl.kd,
                           horizon=gait.period)
     od = orbit.to_dict()
-    out.update(status="success", mean_forward_velocity=orbit.mean_forward_velocity,
+    out.update(status="success", message="", mean_forward_velocity=orbit.mean_forward_velocity,
                floquet_multipliers=od["floquet_multipliers"],
                newton_residual_history=od["newton_residual_history"],
                newton_iterations=od["newton_iterations"],
