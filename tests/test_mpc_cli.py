@@ -81,6 +81,38 @@ def test_power_backoff_is_recorded_and_a_rerun_survives_a_change_of_its_default(
     assert given["settings"]["power_backoff"] == 0.1
 
 
+def test_path_power_budget_is_recorded_and_a_rerun_survives_a_change_of_its_default(
+        tmp_path, capsys, monkeypatch):
+    """The path objective's budget defaults to its gait's power on the plant: the
+    settings file records the value (W), not "unset", so a --config rerun after the
+    way that default is computed changes is the same run."""
+    import dataclasses
+    import tomllib
+
+    import snakeocp.mpc.loop as loop
+
+    out = tmp_path / "m.csv"
+    first = _json_run(["mpc", "--plant", "control-oriented", "--horizon", "1", "--t-final",
+                       "0.5", "--out", str(out)], capsys)
+    cfg = tmp_path / "m.csv.settings.toml"
+    recorded = tomllib.loads(cfg.read_text())["power-budget"]
+    assert recorded == first["settings"]["power_budget"] > 0
+    real = loop.power_map
+
+    def doubled(*a, **k):                       # the default's computation changes
+        pm = real(*a, **k)
+        return dataclasses.replace(pm, gait_power=2 * pm.gait_power)
+
+    monkeypatch.setattr(loop, "power_map", doubled)
+    changed = _json_run(["mpc", "--plant", "control-oriented", "--horizon", "1",
+                         "--t-final", "0.5"], capsys)
+    assert changed["settings"]["power_budget"] == 2 * recorded      # the patch bites
+    again_out = tmp_path / "again.csv"
+    again = _json_run(["mpc", "--config", str(cfg), "--out", str(again_out)], capsys)
+    assert again["settings"]["power_budget"] == recorded
+    assert again_out.read_bytes() == out.read_bytes()
+
+
 @pytest.mark.parametrize("value", ["0.5", "-0.01", "1"])
 def test_a_bad_power_backoff_is_refused_in_one_line(value, capsys):
     assert main(["mpc", "--t-final", "1", "--power-backoff", value]) == 2

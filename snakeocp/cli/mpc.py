@@ -208,6 +208,9 @@ def run(args) -> int:
                   start_position=tuple(args.start_position),
                   start_heading=math.radians(args.start_heading_deg), path=path,
                   turn_drag=_turn_drag(schedule), raise_on_failure=False)
+    # the budget the run resolved (the path objective's default: its gait's power on
+    # the plant), recorded so that a --config rerun survives a change of that default
+    record_resolved(args, power_budget=res.settings.power_budget)
     _check_validity(plant, pred, res.trajectory, scheduled=schedule is not None)
     out = res.summary()
     out.update(plant=plant.name, objective=args.objective, nlp_solver=args.nlp_solver,
