@@ -8,7 +8,10 @@ the complex model). :class:`SampleValues` takes each segment's block as it comes
 where the next segment then integrates outside the interpreter (the compiled
 DOP853 releases Python's lock while it runs) and a core is free
 (:func:`core_free`), the block is evaluated in a background thread meanwhile, so
-the machine does both at once.
+the machine does both at once. The thread runs only while the main thread is inside
+that compiled run (:meth:`SampleValues.beside`): CasADi releases Python's lock in
+its numeric calls and its objects are not safe to build or use from two threads at
+once, so the main thread must make no CasADi call while the thread lives.
 The values are the same, bit for bit, as one evaluation of every sample (each
 sample is evaluated on its own), and the same work is done either way.
 """
@@ -84,6 +87,7 @@ class SampleValues:
         self._args = (model, gait, controller, p)
         self._blocks: list[list] = []           # [t, x, (u, outputs) | exception | None]
         self._thread: threading.Thread | None = None
+        self._deferred: list | None = None      # the block the next beside() evaluates
         self.background = core_free()           # asked once per run
 
     def add(self, t: np.ndarray, x: np.ndarray, *, background: bool = False) -> None:
@@ -92,18 +96,36 @@ class SampleValues:
         Args:
             t: its times (k,).
             x: its states (k, n_x).
-            background: evaluate it in a background thread now (for a block followed
-                by work that releases Python's lock) where a core is free
-                (:func:`core_free`, asked when the run starts), else when
-                :meth:`values` asks.
+            background: evaluate it in a background thread during the next
+                :meth:`beside` (for a block followed by a compiled run that releases
+                Python's lock) where a core is free (:func:`core_free`, asked when
+                the run starts), else when :meth:`values` asks.
         """
         self._join()
         block = [t, x, None]
         self._blocks.append(block)
+        self._deferred = None
         if background and self.background and t.size >= BACKGROUND_MIN_SAMPLES:
+            self._deferred = block
+
+    def beside(self, run):
+        """``run()``, with the block last added for the background (:meth:`add`)
+        evaluated in a thread meanwhile; the thread is joined before this returns, so
+        it lives only while ``run`` does. ``run`` must make no CasADi call (the
+        compiled DOP853's C, whose call releases Python's lock).
+
+        Args:
+            run: a callable of no arguments; its result is returned.
+        """
+        block, self._deferred = self._deferred, None
+        if block is not None:
             self._thread = threading.Thread(target=self._evaluate, args=(block,),
                                             name="snakeocp-samples", daemon=True)
             self._thread.start()
+        try:
+            return run()
+        finally:
+            self._join()
 
     def _evaluate(self, block: list) -> None:
         try:

@@ -342,7 +342,7 @@ class _Run:
         keep[-1] = bool(np.any(t_all == tb))    # the segment end may not be one
         F = self.integrator(grid, first=stats["segments"] == 0)
         args = integrator_inputs(model, controller, self.solver, x, g, self.p, ta, tb - ta)
-        xs, error, run_stats = _evaluate_into(F, args, model.n_x, len(pts))
+        xs, error, run_stats = _evaluate_into(F, args, model.n_x, len(pts), self.samples)
         reached = len(xs)
         times.append(pts[:reached][keep[:reached]])
         states.append(xs[keep[:reached]])
@@ -372,9 +372,9 @@ def _stats(buf) -> dict:
         return {}
 
 
-def _evaluate_into(F, args: dict, n_x: int, n_out: int):
-    if isinstance(F, NativeIntegrator):
-        return F.run(args["x0"], args["p"])
+def _evaluate_into(F, args: dict, n_x: int, n_out: int, samples: SampleValues):
+    if isinstance(F, NativeIntegrator):     # samples evaluated meanwhile (no CasADi here)
+        return samples.beside(lambda: F.run(args["x0"], args["p"]))
     return _evaluate_casadi_into(F, args, n_x, n_out)
 
 

@@ -23,21 +23,39 @@ def test_blocks_evaluated_in_the_background_give_the_same_trajectory(compiling,
                                                                      monkeypatch):
     """With a core free the segments' samples (100 each) are evaluated in background
     threads while the next segment integrates, the last one and the first sample at
-    the end; the trajectory is the serial evaluation's bit for bit."""
+    the end; the trajectory is the serial evaluation's bit for bit. A background
+    evaluation runs only while the main thread is inside the next segment's compiled
+    run (SampleValues.beside), never while it could make a CasADi call itself."""
     model = make_model("complex", paper_params("complex", 3))
-    runs, threads = {}, []
-    evaluate = sampling.values_at
+    runs, threads, inside = {}, [], []
+    evaluate, beside = sampling.values_at, sampling.SampleValues.beside
+    running = threading.Event()                 # the main thread is inside beside()
 
     def spy(*args):
-        threads.append(threading.current_thread() is not threading.main_thread())
-        return evaluate(*args)
+        background = threading.current_thread() is not threading.main_thread()
+        threads.append(background)
+        if background:
+            inside.append(running.is_set())
+        out = evaluate(*args)
+        if background:
+            inside.append(running.is_set())
+        return out
+
+    def watched(self, run):
+        running.set()
+        try:
+            return beside(self, run)
+        finally:
+            running.clear()
 
     monkeypatch.setattr(sampling, "values_at", spy)
+    monkeypatch.setattr(sampling.SampleValues, "beside", watched)
     for free in (False, True):
         monkeypatch.setattr(sampling, "core_free", lambda free=free: free)
         threads.clear()
         runs[free] = simulate(model, GAIT, JointPD(), timepts=T, solver="dop853")
         assert threads == ([True, True, False] if free else [False]), (free, threads)
+    assert inside == [True] * 4, inside
     for name in ("x", "u", "heading", "power", "link_x", "joint_velocities"):
         assert np.array_equal(getattr(runs[True], name), getattr(runs[False], name)), name
 
