@@ -9,9 +9,11 @@ where the next segment then integrates outside the interpreter (the compiled
 DOP853 releases Python's lock while it runs) and a core is free
 (:func:`core_free`), the block is evaluated in a background thread meanwhile, so
 the machine does both at once. The thread runs only while the main thread is inside
-that compiled run (:meth:`SampleValues.beside`): CasADi releases Python's lock in
-its numeric calls and its objects are not safe to build or use from two threads at
-once, so the main thread must make no CasADi call while the thread lives.
+that compiled run (:meth:`SampleValues.beside`), so the two threads never use
+CasADi at the same time whatever CasADi does with Python's lock (3.8.2 holds it in
+numeric calls: two threads calling two Functions take as long as one thread calling
+both; a build that releases it would otherwise let CasADi objects be used from two
+threads at once, which they are not made for).
 The values are the same, bit for bit, as one evaluation of every sample (each
 sample is evaluated on its own), and the same work is done either way.
 """
