@@ -93,6 +93,30 @@ def test_calibrate_bad_input(datafile, tmp_path, capsys):
     assert "NaN" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("value", ["1e300", "1000", "1", "0.5", "100.01"])   # inf: at parsing
+def test_an_absurd_bound_factor_is_refused_in_one_line_before_any_data(value, capsys,
+                                                                        monkeypatch):
+    import snakeocp.calibration as calibration
+
+    def no_data(*a, **k):
+        raise AssertionError("data generated before the bound factor was checked")
+
+    monkeypatch.setattr(calibration, "generate_data", no_data)
+    assert main(["calibrate", "--constant", "--bound-factor", value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--bound-factor" in err[0] and "(1, 100]" in err[0], err
+
+
+def test_the_bound_factor_range_is_the_fits_own(datafile):
+    from snakeocp.calibration import MAX_BOUND_FACTOR, fit
+
+    assert MAX_BOUND_FACTOR == 100.0
+    data, _ = datafile
+    for bad in (1e300, 100.5, 1.0, math.nan):
+        with pytest.raises(ValueError, match=r"bound_factor must be in \(1, 100\]"):
+            fit(data, bound_factor=bad, max_iter=0)
+
+
 class _StopAfterFirstRun:
     """A progress display that is 'interrupted' (Ctrl-C) once the first run is done."""
 

@@ -14,7 +14,8 @@
 """
 
 from .data import GAIT_SETS, CalibrationData, GaitRun, GaitSpec, gait_set, generate_data
-from .fit import DEFAULT_FREE, FIT_OPTIONS, CalibrationResult, check_coefficients, fit
+from .fit import (DEFAULT_FREE, FIT_OPTIONS, MAX_BOUND_FACTOR, CalibrationResult,
+                  check_coefficients, fit)
 from .parameterisation import (ALPHA_REF, AMPLITUDE_MAP_MODES, COEFFICIENTS,
                                PAPER_AMPLITUDE_MAP, Parameterisation, joint_amplitude)
 from .schedule import ENVELOPE, EnvelopeWarning, GaitPoint, Schedule, ScheduledCoefficients
@@ -26,7 +27,7 @@ from .shooting import FILTERS, CalibrationProblem, FitWeights
 
 __all__ = ["GAIT_SETS", "PAPER_AMPLITUDE_MAP", "CalibrationData", "GaitRun", "GaitSpec",
            "gait_set", "generate_data", "AMPLITUDE_MAP_MODES", "COEFFICIENTS", "ALPHA_REF",
-           "DEFAULT_FREE", "FIT_OPTIONS", "FILTERS", "CalibrationProblem",
+           "DEFAULT_FREE", "FIT_OPTIONS", "MAX_BOUND_FACTOR", "FILTERS", "CalibrationProblem",
            "CalibrationResult", "FitWeights", "Parameterisation", "check_coefficients", "fit",
            "joint_amplitude", "ENVELOPE", "EnvelopeWarning", "GaitPoint", "Schedule",
            "ScheduledCoefficients", "calibrate_schedule", "schedule_function",

@@ -56,7 +56,15 @@ from .parameterisation import (AMPLITUDE_MAP_MODES, COEFFICIENTS, PAPER_AMPLITUD
 from .shooting import FILTERS, CalibrationProblem, FitWeights
 from .._repr import compact_repr
 
-__all__ = ["fit", "check_coefficients", "DEFAULT_FREE", "FIT_OPTIONS", "CalibrationResult"]
+__all__ = ["fit", "check_coefficients", "DEFAULT_FREE", "FIT_OPTIONS", "MAX_BOUND_FACTOR",
+           "CalibrationResult"]
+
+#: the largest ``bound_factor``: each fitted quantity, ``value = paper exp(z)``, keeps
+#: ``|z| <= log(bound_factor)``, so 100 allows two decades either side of the paper's
+#: value (the default, 30, 1.5); beyond it the amplitude exponent gamma may pass 100
+#: and the map ``k (alpha/alpha_ref)^(gamma - 1)`` overflow at the envelope's 30 deg
+#: (gamma = 1000 does), and 1e300 let the coefficients reach 1e300 times the paper's
+MAX_BOUND_FACTOR = 100.0
 
 #: the coefficients fitted by default: eq. (40f) reads
 #: ``(1 + lambda_3) thetadd + lambda_1 thetad = lambda_2/(N-1) v_t ebar^T phi`` and
@@ -206,8 +214,9 @@ def _check_settings(amplitude_map, amplitude_power, filter, substeps, bound_fact
         raise ValueError(f"filter must be one of {FILTERS}, got {filter!r}")
     if int(substeps) != substeps or not 1 <= substeps <= 1000:
         raise ValueError(f"substeps must be an integer in [1, 1000], got {substeps!r}")
-    if not (math.isfinite(bound_factor) and bound_factor > 1):
-        raise ValueError(f"bound_factor must be > 1, got {bound_factor!r}")
+    if not 1 < bound_factor <= MAX_BOUND_FACTOR:                  # NaN fails too
+        raise ValueError(f"bound_factor must be in (1, {MAX_BOUND_FACTOR:g}], "
+                         f"got {bound_factor!r}")
     if hessian not in ("gauss-newton", "exact"):
         raise ValueError(f"hessian must be 'gauss-newton' or 'exact', got {hessian!r}")
 
@@ -343,7 +352,8 @@ def fit(data: CalibrationData, *, free=DEFAULT_FREE, start=None, fixed=None,
             per iteration but, without the continuity constraints' curvature,
             IPOPT's steps from a poor start go astray).
         bound_factor: every fitted quantity stays within this factor of the
-            paper's value (> 1; a value on a bound is reported).
+            paper's value (in (1, :data:`MAX_BOUND_FACTOR`]; a value on a bound is
+            reported).
         options: IPOPT settings (:class:`~snakeocp.nlp.NlpOptions`; default
             :data:`FIT_OPTIONS`).
         max_iter, tol: shorthands replacing ``options.max_iter`` and ``options.tol``.

@@ -134,8 +134,8 @@ def _constant_arguments(p) -> None:
     c.add_argument("--max-iter", type=int, help="IPOPT iteration limit (default 200)")
     c.add_argument("--hessian", choices=["exact", "gauss-newton"],
                    help="IPOPT's Hessian (default 'exact')")
-    c.add_argument("--bound-factor", type=float,
-                   help="keep each fitted value within this factor of the paper's (default 30)")
+    c.add_argument("--bound-factor", type=float, help="keep each fitted value within this "
+                   "factor of the paper's, in (1, 100] (default 30)")
     c.add_argument("--no-identifiability", action="store_true",
                    help="skip the sensitivity analysis")
     c.add_argument("--verbose", action="store_true", help="show IPOPT's log (stderr is kept "
@@ -203,7 +203,7 @@ def run(args) -> int:
     """
     if resolve_fit(args) == "schedule":
         return run_schedule(args)
-    from ..calibration import check_coefficients, fit
+    from ..calibration import MAX_BOUND_FACTOR, check_coefficients, fit
     from ..calibration.report import calibration_report
     from ..coefficients import save_coefficient_file
     from ..params import ControlOrientedParams
@@ -214,8 +214,9 @@ def run(args) -> int:
     check_coefficients(free, dict(args.fix))           # before minutes of data generation
     if not (math.isfinite(args.start_factor) and args.start_factor > 0):
         raise ValueError(f"--start-factor must be > 0, got {args.start_factor}")
-    if args.out and Path(args.out).suffix.lower() not in (".toml", ".json"):
-        raise ValueError(f"--out must end in .toml or .json, got {args.out}")
+    if not 1 < args.bound_factor <= MAX_BOUND_FACTOR:             # NaN fails too
+        raise ValueError(f"--bound-factor must be in (1, {MAX_BOUND_FACTOR:g}] (a factor "
+                         f"from the paper's values), got {args.bound_factor:g}")
     data = _data(args)
     paper = ControlOrientedParams.paper(data.n_links).coefficients()
     start = {k: v * (args.start_factor if k in free else 1.0) for k, v in paper.items()}
@@ -411,8 +412,6 @@ def run_schedule(args) -> int:
     """
     from ..calibration.schedule_fit import calibrate_schedule, heldout_design, training_design
 
-    if args.out and Path(args.out).suffix.lower() not in (".toml", ".json"):
-        raise ValueError(f"--out must end in .toml or .json, got {args.out}")
     if args.links != 10:
         warn(f"N = {args.links} lies outside the calibration envelope (N = 10)")
     # each gait is a 120 s complex-model run and a per-gait fit (seconds to a minute)
