@@ -223,6 +223,54 @@ def test_schedule_file_is_refused_for_the_complex_model(tmp_path, capsys):
     assert "does not apply to the complex model" in capsys.readouterr().err
 
 
+def _overflowing_schedule_file(tmp_path, pattern="lateral"):
+    """A schedule file whose amplitude map, exp(800) at every gait, overflows to inf."""
+    s = Schedule.constant()
+    q = {pat: dict(s.quantities[pat]) for pat in PATTERNS}
+    q[pattern]["amplitude_map"] = LogPolynomial(((0, 0, 0),), (800.0,))
+    return Schedule(q, s.lambda_3, s.n_links).save(tmp_path / "overflow.toml")
+
+
+def test_an_overflowing_map_is_refused_naming_the_file_section_and_gait(tmp_path):
+    path = _overflowing_schedule_file(tmp_path)
+    sched = Schedule.load(path)
+    point = GaitPoint.from_degrees("lateral", 20.0, 90.0, 30.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                  # no overflow RuntimeWarning either
+        with pytest.raises(ValueError) as err:
+            sched.coefficients(point, warn=False)
+    msg = str(err.value)
+    assert str(path) in msg and "[schedule.lateral.amplitude_map]" in msg and "inf" in msg
+    assert "alpha = 20 deg" in msg and "omega = 90 deg/s" in msg and "beta = 30 deg" in msg
+    # the other pattern of the same file is usable
+    ok = sched.coefficients(GaitPoint.from_degrees("eel", 20.0, 90.0, 30.0), warn=False)
+    assert math.isfinite(ok.amplitude_map)
+
+
+def test_the_command_line_refuses_an_overflowing_schedule_in_one_line(tmp_path, capsys):
+    from snakeocp.cli import main
+
+    path = _overflowing_schedule_file(tmp_path)
+    rc = main(["simulate", "--model", "control-oriented", "--pattern", "lateral",
+               "--t-final", "1", "--params", str(path)])
+    err = [e for e in capsys.readouterr().err.splitlines() if "error" in e]
+    assert rc == 2 and len(err) == 1, err
+    assert str(path) in err[0] and "[schedule.lateral.amplitude_map]" in err[0]
+    assert "alpha = " in err[0]
+
+
+def test_a_gait_optimisation_refuses_an_overflowing_schedule_naming_the_file(tmp_path):
+    from snakeocp.models import control_oriented_model
+    from snakeocp.ocp import GaitProblem
+
+    sched = Schedule.load(_overflowing_schedule_file(tmp_path))
+    problem = GaitProblem(control_oriented_model(), pattern="lateral", objective="speed",
+                          schedule=sched)
+    with pytest.raises(ValueError, match=r"overflow\.toml: \[schedule\.lateral\."
+                                         r"amplitude_map\] gives inf at the gait"):
+        problem.scheduled([math.radians(20.0), math.radians(90.0), math.radians(30.0)])
+
+
 def test_plain_coefficient_loader_refuses_a_schedule_by_name(tmp_path):
     from snakeocp.coefficients import load_params
 

@@ -45,8 +45,8 @@ from ..gaits import PATTERNS, Gait, OffsetSchedule
 from ..params import ControlOrientedParams
 from ..validity import EnvelopeWarning, check_schedule
 from .scheduled_run import turn_drag_params
-from .schedule_file import (is_schedule_file, read_table, schedule_from_dict,
-                            schedule_to_dict, to_toml)
+from .schedule_file import (checked_values, is_schedule_file, read_table, schedule_from_dict,
+                            schedule_to_dict, write_table)
 
 __all__ = ["ENVELOPE", "ENVELOPE_FIXED", "QUANTITIES", "OPTIONAL_QUANTITIES", "BOUNDS",
            "EnvelopeWarning", "GaitPoint", "LogPolynomial", "Schedule", "ScheduledCoefficients",
@@ -285,6 +285,7 @@ class Schedule:
         envelope: ``{pattern: {param: (lo, hi)}}`` in degrees.
         fixed: N, gains and complex-model variant of the envelope.
         metadata: design, validation, versions (free-form, JSON-serialisable).
+        source: the file it was read from, for messages ('' when built in memory).
     """
 
     quantities: dict
@@ -293,6 +294,7 @@ class Schedule:
     envelope: dict = field(default_factory=lambda: json.loads(json.dumps(ENVELOPE)))
     fixed: dict = field(default_factory=lambda: dict(ENVELOPE_FIXED))
     metadata: dict = field(default_factory=dict)
+    source: str = field(default="", compare=False, repr=False)
 
     def __post_init__(self):
         for pat in PATTERNS:
@@ -360,7 +362,9 @@ class Schedule:
             point: the gait.
         """
         u = normalise(point, self.envelope)
-        return {q: float(poly(u)) for q, poly in self.quantities[point.pattern].items()}
+        with np.errstate(over="ignore", under="ignore"):    # refused below, in words
+            v = {q: float(poly(u)) for q, poly in self.quantities[point.pattern].items()}
+        return checked_values(v, point, self.source)      # an overflow names the file
 
     def coefficients(self, point: GaitPoint, *, warn: bool = True) -> ScheduledCoefficients:
         """The coefficient set, amplitude map and power factor for ``point``.
@@ -411,15 +415,7 @@ class Schedule:
         Args:
             path: the file.
         """
-        path = Path(path)
-        d = self.to_dict()
-        if path.suffix.lower() == ".json":
-            path.write_text(json.dumps(d, indent=2) + "\n")
-        elif path.suffix.lower() == ".toml":
-            path.write_text(to_toml(d))
-        else:
-            raise ValueError(f"a schedule file must end in .toml or .json, got {path.name}")
-        return path
+        return write_table(self.to_dict(), path)
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "schedule") -> "Schedule":
@@ -437,7 +433,7 @@ class Schedule:
         q = {pat: {name: LogPolynomial(*tc) for name, tc in parts["quantities"][pat].items()}
              for pat in parts["quantities"]}
         return cls(q, parts["lambda_3"], parts["n_links"], parts["envelope"], parts["fixed"],
-                   parts["metadata"])
+                   parts["metadata"], source=source)
 
     @classmethod
     def load(cls, path) -> "Schedule":

@@ -21,14 +21,15 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 
 from ..coefficients import load_coefficient_file
 from ..gaits import PATTERNS
 
-__all__ = ["FILE_MODEL", "FILE_KIND", "is_schedule_file", "read_table", "schedule_from_dict",
-           "schedule_to_dict", "to_toml"]
+__all__ = ["FILE_MODEL", "FILE_KIND", "checked_values", "is_schedule_file", "read_table",
+           "schedule_from_dict", "schedule_to_dict", "to_toml", "write_table"]
 
 #: what a schedule file declares as its model and kind
 FILE_MODEL = "control-oriented"
@@ -101,6 +102,46 @@ def schedule_from_dict(d: dict, source: str, *, quantities, fixed_keys, gait_par
     return {"quantities": q, "lambda_3": float(d["lambda_3"]), "n_links": int(d["n_links"]),
             "envelope": envelope, "fixed": {k: env_in[k] for k in fixed_keys},
             "metadata": dict(d.get("metadata", {}))}
+
+
+def write_table(d: dict, path) -> Path:
+    """Write the tables ``d`` as TOML (``.toml``) or JSON (``.json``); the path.
+
+    Args:
+        d: the tables (:func:`schedule_to_dict`).
+        path: the file.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        path.write_text(json.dumps(d, indent=2) + "\n")
+    elif path.suffix.lower() == ".toml":
+        path.write_text(to_toml(d))
+    else:
+        raise ValueError(f"a schedule file must end in .toml or .json, got {path.name}")
+    return path
+
+
+def checked_values(values: dict, point, source: str) -> dict:
+    """``values`` (``{quantity: value}`` of a schedule at ``point``), refused when one
+    is not a finite positive number (a log-polynomial that overflows, or underflows
+    to 0, at this gait), naming the file's section and the gait.
+
+    Args:
+        values: the quantities' values at the gait.
+        point: the gait (:class:`~.schedule.GaitPoint`).
+        source: the schedule's file ('' for a schedule built in memory).
+    """
+    bad = [(q, v) for q, v in values.items() if not (math.isfinite(v) and v > 0)]
+    if bad:
+        q, v = bad[0]
+        g = point.degrees
+        where = f"{source}: " if source else "the schedule's "
+        raise ValueError(
+            f"{where}[schedule.{point.pattern}.{q}] gives {v:g} at the gait alpha = "
+            f"{g['alpha']:.4g} deg, omega = {g['omega']:.4g} deg/s, beta = {g['beta']:.4g} "
+            "deg (its log-polynomial leaves the floating-point range there): not a usable "
+            "schedule at this gait")
+    return values
 
 
 def read_table(path) -> dict:

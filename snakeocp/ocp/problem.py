@@ -231,6 +231,9 @@ class GaitProblem:
         if f is None:
             return {"amplitude": alpha, "params": self.params_vector, "power_factor": 1.0,
                     "amplitude_map": None}
+        from ..calibration.schedule import GaitPoint
+        # numerically first: a map that overflows at this gait is refused naming the file
+        self.schedule.values(GaitPoint(self.pattern, *(float(v) for v in gait_params)))
         out = f(gait=ca.DM([float(v) for v in gait_params]), p=self.params_vector)
         return {"amplitude": float(out["joint_amplitude"]),
                 "params": np.array(out["params"], dtype=float).ravel(),
