@@ -38,7 +38,7 @@ def test_stability_json_control_oriented_lateral():
 def test_stability_zero_amplitude_is_a_clear_error():
     r = _cli("--model", "control-oriented", "--pattern", "eel", "--alpha", "0", "--json")
     assert r.returncode == 2
-    assert "amplitude (alpha) must be non-zero" in r.stderr
+    assert "--alpha (amplitude) must be non-zero" in r.stderr     # the option typed
     assert r.stdout == ""
 
 

@@ -112,7 +112,7 @@ def test_cli_simulate_json():
 def test_cli_bad_input_is_a_clear_error():
     r = _cli("simulate", "--model", "complex", "--links", "1", "--t-final", "1", "--json")
     assert r.returncode == 2
-    assert "n_links must be in [2, 100]" in r.stderr
+    assert "--links must be in [2, 100]" in r.stderr     # the option typed, not n_links
     assert r.stdout == ""
 
 

@@ -24,6 +24,7 @@ import sys
 from ._config import ConfigError, add_config_option, parse_command, write_settings
 from ._interrupt import hard_stop_on_sigint
 from ._output import check_outputs
+from ._wording import in_option_words
 from ..status import SolveFailure
 
 from .. import __version__
@@ -195,8 +196,9 @@ def _main(argv: list, imported=None) -> int:
             for path in write_settings(args, resolved, rest):
                 print(f"wrote {path}", file=sys.stderr)
         return status
-    except (ValueError, FileNotFoundError) as err:
-        print(f"snakeocp {args.command}: error: {err}", file=sys.stderr)
+    except (ValueError, FileNotFoundError) as err:      # in the options' words
+        words = in_option_words(str(err), choices[command], args)
+        print(f"snakeocp {args.command}: error: {words}", file=sys.stderr)
         return 2
     except SolveFailure as err:     # a run that failed (exit 1), not a bug
         print(f"snakeocp {args.command}: the run failed: {err}", file=sys.stderr)
