@@ -17,6 +17,7 @@ CO = ["--model", "control-oriented"]
     (["simulate", *CO, "--links", "1"], "--links must be in [2, 100]"),
     (["simulate", *CO, "--atol", "2"], "--atol must be in"),
     (["simulate", *CO, "--omega-deg", "-1"], "--omega-deg (frequency) must be > 0"),
+    (["simulate", *CO, "--t-final", "1", "--dt", "2"], "--dt must be in (0, --t-final] = (0, 1]"),
     (["sweep", *CO, "--grid", "omega_deg=60", "--workers", "0", "--out", "{d}/s.jsonl"],
      "--workers must be an integer >= 1"),
     (["follow-path", *CO, "--natural-frequency", "0"],

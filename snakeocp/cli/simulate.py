@@ -137,7 +137,7 @@ def resolve_run(args, record: bool = False):
     if not (math.isfinite(tf) and tf > 0):
         raise ValueError(f"--t-final must be > 0 s, got {tf}")
     if not (math.isfinite(dt) and 0 < dt <= tf):
-        raise ValueError(f"--dt must be in (0, t_final] s, got {dt}")
+        raise ValueError(f"--dt must be in (0, --t-final] = (0, {tf:g}] s, got {dt}")
     check_run_size(tf, dt, n)
     options = _structural_options(args)
     if schedule is not None:
