@@ -16,7 +16,7 @@ CO = ["--model", "control-oriented"]
 @pytest.mark.parametrize("argv, opening", [
     (["simulate", *CO, "--links", "1"], "--links must be in [2, 100]"),
     (["simulate", *CO, "--atol", "2"], "--atol must be in"),
-    (["simulate", *CO, "--omega-deg", "-1"], "--omega-deg (frequency) must be > 0"),
+    (["simulate", *CO, "--omega", "-1"], "--omega (frequency) must be > 0"),
     (["simulate", *CO, "--t-final", "1", "--dt", "2"], "--dt must be in (0, --t-final] = (0, 1]"),
     (["sweep", *CO, "--grid", "omega_deg=60", "--workers", "0", "--out", "{d}/s.jsonl"],
      "--workers must be an integer >= 1"),
@@ -63,6 +63,8 @@ def test_a_value_from_elsewhere_is_not_blamed_on_an_option():
         "n_links and the file differ"                         # no 'must': not a refusal
     assert in_option_words("natural_frequency and damping must be > 0", p, typed) == \
         "--natural-frequency and --damping must be > 0"
-    deg = argparse.Namespace(given_options={"omega_deg"})
-    assert in_option_words("frequency (omega) must be > 0 rad/s", p, deg) == \
-        "--omega-deg (frequency) must be > 0 rad/s"
+    # typed in degrees: the API's range and value are in radians, so its words stay
+    # and the message says which option the value came from
+    deg = argparse.Namespace(given_options={"omega_deg"}, omega_deg=-5.0)
+    assert in_option_words("frequency (omega) must be > 0 rad/s, got -0.0873", p, deg) == \
+        "frequency (omega) must be > 0 rad/s, got -0.0873 (from --omega-deg -5)"

@@ -39,18 +39,29 @@ def in_option_words(message: str, parser, args) -> str:
 
     def flag_of(name: str, typed: bool = True) -> str | None:
         dest = ALIASES.get(name, name)
-        for d in (dest, dest + "_deg"):
-            if d in flags and (d in given or not typed):
-                return flags[d]
+        if dest in flags and (dest in given or not typed):
+            return flags[dest]
         return None
+
+    def in_degrees(name: str) -> str:
+        """Where the option typed was the degrees one: the API's range and value are
+        in radians, so the message keeps its words and says where the value came from."""
+        dest = ALIASES.get(name, name) + "_deg"
+        if dest not in flags or dest not in given:
+            return ""
+        value = getattr(args, dest, None)
+        return f" (from {flags[dest]}" + ("" if value is None else f" {value:g}") + ")"
 
     m = _SYMBOL.match(message)
     if m and flag_of(m["symbol"]):
         return f"{flag_of(m['symbol'])} ({m['word']}){m['rest']}"
+    if m and in_degrees(m["symbol"]):
+        return message + in_degrees(m["symbol"])
     m = _LEADING.match(message)
     if not m:
         return message
     names = m["names"].split(" and ")
     if not any(flag_of(n) for n in names):         # one typed: all of them as options
-        return message
+        degrees = "".join(in_degrees(n) for n in names)
+        return message + degrees
     return " and ".join(flag_of(n, False) or n for n in names) + m["rest"]
