@@ -248,8 +248,6 @@ def _run_gait(args) -> int:
     if args.nlp_solver != "ipopt":
         raise ValueError("--decision gait solves its four-variable NLP with IPOPT; "
                          f"--nlp-solver {args.nlp_solver} is for --decision acceleration")
-    if args.path != "line":
-        raise ValueError("--path is for the path objective; --decision gait swims for speed")
     interval = 1.0 / args.rate
     horizon = 3.0 if args.horizon is None else args.horizon
     budget = SPEED_POWER_BUDGET if args.power_budget is None else args.power_budget
