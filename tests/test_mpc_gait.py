@@ -12,6 +12,7 @@ from snakeocp.gaits import Gait, JointPD
 from snakeocp.models import make_model
 from snakeocp.mpc import (BEST_SINUSOIDAL_GAIT, GaitMpcSettings, gait_nlp, gait_parameter_layout,
                           gait_prediction)
+from snakeocp.mpc.gait_prediction import set_prediction_start
 from snakeocp.simulate import simulate
 
 
@@ -25,15 +26,8 @@ def _theta(gait):
 
 
 def _prediction_parameters(model, x, phase):
-    from snakeocp.closedloop import joint_and_body_indices
-
     lay = gait_parameter_layout(model)
-    J, R = joint_and_body_indices(model)
-    nq = model.n_q
-    P = np.zeros(lay["size"].stop)
-    P[lay["s0"]] = x[R + [nq + i for i in R]]
-    P[lay["phi"]], P[lay["phid"]] = x[J], x[[nq + i for i in J]]
-    P[lay["phase"]] = phase
+    P = set_prediction_start(np.zeros(lay["size"].stop), model, x, phase)
     P[lay["p"]] = model.default_params
     return P
 

@@ -12,10 +12,10 @@ import pytest
 
 from snakeocp.calibration.schedule import PATTERNS, GaitPoint, LogPolynomial, Schedule
 from snakeocp.calibration.scheduled_run import simulate_scheduled
-from snakeocp.closedloop import joint_and_body_indices
 from snakeocp.gaits import Gait, JointPD
 from snakeocp.mpc import (BEST_SINUSOIDAL_GAIT, RAM2016_GAIT, GaitMpcSettings, MpcSettings,
                           gait_parameter_layout, gait_prediction, gait_vector, transcribe)
+from snakeocp.mpc.gait_prediction import set_prediction_start
 
 KAPPA = 2.5
 
@@ -98,12 +98,7 @@ def _gait_mpc_case(pred, sc, theta):
     x = simulate_scheduled(pred, gait_m, JointPD(), timepts=np.linspace(0, t_a, 50),
                            params=sc.params, turn_drag=sc.turn_drag).x[-1]
     lay = gait_parameter_layout(pred)
-    J, R = joint_and_body_indices(pred)
-    nq = pred.n_q
-    P = np.zeros(lay["size"].stop)
-    P[lay["s0"]] = x[R + [nq + i for i in R]]
-    P[lay["phi"]], P[lay["phid"]] = x[J], x[[nq + i for i in J]]
-    P[lay["phase"]] = theta[1] * t_a
+    P = set_prediction_start(np.zeros(lay["size"].stop), pred, x, theta[1] * t_a)
     P[lay["p"]] = pred.default_params
     return gait_m, t_a, x, P
 

@@ -32,7 +32,6 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..closedloop import joint_and_body_indices
 from ..gaits import Gait
 from ..models.base import Model
 from ..models.layout import REVOLUTE
@@ -40,7 +39,8 @@ from ..status import RAISE_ON_FAILURE, Status, check_result
 from ..trajectory import Trajectory
 from .estimate import state_map
 from .gait_gradients import GaitHistory
-from .gait_prediction import GaitMpcSettings, gait_nlp, gait_parameter_layout, gait_prediction
+from .gait_prediction import (GaitMpcSettings, gait_nlp, gait_parameter_layout, gait_prediction,
+                              set_prediction_start)
 from .loop import MpcError
 from .power import power_map
 from .result import MpcResult, run_status
@@ -182,10 +182,6 @@ class _GaitLoop:
         self.P[lay["p"]] = pq
         self.P[lay["budget"]] = settings.power_budget * (1 - settings.power_backoff)
         self.estimate = state_map(plant, predictor)
-        J, R = joint_and_body_indices(predictor)
-        nq = predictor.n_q
-        self.i_joint = (J, [nq + i for i in J])
-        self.i_body = R + [nq + i for i in R]
         self.predict = gait_prediction(predictor, settings, turn_drag)
         th, Pv = ca.MX.sym("theta", 4), ca.MX.sym("P", lay["size"].stop)
         self.d_predict = ca.Function("gait_prediction_jac", [th, Pv],
@@ -241,10 +237,7 @@ class _GaitLoop:
         """Fill the NLP's parameters; ``g_v = "fit"``: the gradients from the history
         (ridge towards the predictor's scaled ones). Returns the gradients used."""
         lay, P, s = self.lay, self.P, self.settings
-        z = np.array(self.estimate(x)).ravel()
-        P[lay["s0"]] = z[self.i_body]
-        P[lay["phi"]], P[lay["phid"]] = z[self.i_joint[0]], z[self.i_joint[1]]
-        P[lay["phase"]] = self.phase
+        set_prediction_start(P, self.predictor, np.array(self.estimate(x)).ravel(), self.phase)
         P[lay["theta_k"]] = self.theta
         vh, ph = (float(a) for a in self.predict(self.theta, P))
         dvh, dph = (np.array(a).ravel() for a in self.d_predict(self.theta, P))

@@ -51,7 +51,8 @@ from ..gaits import JointPD, amplitude_profile
 from ..models.base import Model
 from .problem import SPEED_POWER_BUDGET, MpcLimits
 
-__all__ = ["GaitMpcSettings", "gait_parameter_layout", "gait_prediction", "gait_nlp",
+__all__ = ["GaitMpcSettings", "gait_parameter_layout", "set_prediction_start",
+           "gait_prediction", "gait_nlp",
            "GAIT_PARAMETERS"]
 
 #: the decision variables, in order
@@ -250,6 +251,27 @@ def gait_parameter_layout(model: Model) -> dict[str, slice]:
     out["size"] = slice(0, i)
     out["prediction"] = slice(0, out["p"].stop)
     return out
+
+
+def set_prediction_start(P: np.ndarray, model: Model, x, phase: float) -> np.ndarray:
+    """Write where the prediction starts into its parameter vector ``P`` (layout
+    :func:`gait_parameter_layout`): ``s0`` (the body coordinates and velocities),
+    ``phi``, ``phid`` (the joint state) of the model state ``x``, and ``phase``.
+    Returns ``P``.
+
+    Args:
+        P: the parameter vector, written in place.
+        model: the prediction model.
+        x: its state (n_x).
+        phase: the reference's phase at the start [rad].
+    """
+    lay = gait_parameter_layout(model)
+    J, R = joint_and_body_indices(model)
+    nq = model.n_q
+    P[lay["s0"]] = x[R + [nq + i for i in R]]
+    P[lay["phi"]], P[lay["phid"]] = x[J], x[[nq + i for i in J]]
+    P[lay["phase"]] = phase
+    return P
 
 
 def _error_propagators(controller: JointPD, times) -> np.ndarray:
